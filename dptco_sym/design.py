@@ -1,0 +1,178 @@
+"""Certified gain design by NLP (CasADi + Ipopt), CONTRACT.md's ``design`` verb.
+
+Variables are logarithms (the gains span 1e0..1e20): ``log c*``, ``log iota``
+and per agent ``log k1^i``, ``log k2^i``, ``log sigma^i``. Every strict
+inequality of DC1-DC4 is imposed with relative margin ``m``:
+
+* ``iota >= 2 (1 + m)``                                                   (DC1)
+* ``c = 2 delta_bar c* + 4 iota b~ (1 + delta_bar)``, ``c* > 0``             (DC2, eq:c)
+* ``sigma^i >= (1 + m) max{b~, c_Delta c_s / (c* delta_low)}``              (DC3)
+* ``k1^{i,*} >= (1 + m) c_s (c_Delta / (c* delta_low) + 1) / 2``,
+  ``k2^{i,*} >= (1 + m) c_Delta c_s k_mbar^i / (2 c* delta_low)``            (DC4, eq:k-1)
+
+written as ``log(lower bound) <= log(gain)`` so that every argument of a log is
+positive for any iterate. Objectives: ``k2`` (default: the smallest max_i k2^i),
+``k1``, ``sigma`` (the smallest max_i of that gain) and ``c`` (the smallest c,
+which needs a cap on max_i k2^i since c -> its infimum drives the gains to infinity).
+A tiny weight on the sum of log-gains pins the gains outside the objective to
+their bounds.
+"""
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+
+from .errors import ComputationError
+from .system import Gains
+from .verify import ProblemConstants, Verification, verify_gains
+
+OBJECTIVES = ("k2", "k1", "sigma", "c")
+
+
+@dataclass(frozen=True)
+class DesignSettings:
+    """Settings of :func:`design_gains`."""
+
+    margin: float = 0.01      #: relative margin on every strict inequality (CONTRACT.md)
+    objective: str = "k2"     #: one of OBJECTIVES
+    iota: float | None = None  #: fix iota instead of optimising it (must exceed 2)
+    k2_cap: float | None = None  #: upper bound on max_i k2^i (required for objective "c")
+    tol: float = 1e-12
+
+
+@dataclass(frozen=True)
+class DesignResult:
+    """Designed gains, their verification and the solver report."""
+
+    gains: Gains
+    c_star: float
+    verification: Verification
+    solver: dict
+
+    def to_dict(self) -> dict:
+        g = self.gains
+        return {
+            "gains": {"c": g.c, "iota": g.iota, "c_star": self.c_star, "k1": g.k1.tolist(),
+                      "k2": g.k2.tolist(), "sigma": g.sigma.tolist()},
+            "verification": self.verification.to_dict(),
+            "solver": self.solver,
+        }
+
+
+def closed_form_c_star(pc: ProblemConstants, iota: float) -> float:
+    """argmin over c* of c^3 / c* with c affine in c*: c* = beta / (2 alpha) = iota b~ (1 + delta_bar) / delta_bar.
+
+    c_Delta c_s / c* is proportional to c^3 / c*, the dominant factor of every DC3/DC4 bound.
+    """
+    return iota * pc.b_tilde * (1 + pc.delta_bar) / pc.delta_bar
+
+
+def design_gains(pc: ProblemConstants, settings: DesignSettings = DesignSettings()) -> DesignResult:
+    """Solve the design NLP; a solver failure raises ComputationError with Ipopt's status."""
+    if settings.objective not in OBJECTIVES:
+        raise ValueError(f"objective must be one of {OBJECTIVES}, got {settings.objective!r}")
+    if settings.objective == "c" and settings.k2_cap is None:
+        raise ValueError("objective 'c' needs k2_cap: the infimum of c is approached only as the gains grow without bound")
+    m = settings.margin
+    N = len(pc.k_m_bar)
+    bt, dl = pc.b_tilde, pc.delta_low
+    kmb = ca.DM(pc.k_m_bar)
+
+    u_cs = ca.MX.sym("log_c_star")
+    u_io = ca.MX.sym("log_iota")
+    u_k1s = ca.MX.sym("log_k1_star", N)
+    u_k2s = ca.MX.sym("log_k2_star", N)
+    u_sg = ca.MX.sym("log_sigma", N)
+    t = ca.MX.sym("t")
+    c_star = ca.exp(u_cs)
+    iota = ca.exp(u_io) if settings.iota is None else settings.iota
+    c = 2 * pc.delta_bar * c_star + 4 * iota * bt * (1 + pc.delta_bar)
+    cD, cs = c * pc.A, 4 * c**2 * pc.B
+    Q = cD * cs / (c_star * dl)
+    # the starred gains are the variables: k1 and k2 follow from (eq:k-1) without cancellation
+    k1 = ca.exp(u_k1s) + bt * iota + 1
+    k2 = ca.exp(u_k2s) + k1**2 * kmb**2 / 2 + 0.5
+    one = ca.DM.ones(N)
+    g_list = [
+        ca.log((1 + m) * bt) * one - u_sg,
+        ca.log((1 + m) * Q) * one - u_sg,
+        ca.log((1 + m) * cs * (cD / (c_star * dl) + 1) / 2) * one - u_k1s,
+        ca.log((1 + m) * Q * kmb / 2) - u_k2s,
+    ]
+    reg = 1e-8 * (ca.sum1(u_k1s) + ca.sum1(u_k2s) + ca.sum1(u_sg) + u_cs)
+    obj_var = {"k2": ca.log(k2), "k1": ca.log(k1), "sigma": u_sg}
+    if settings.objective in obj_var:
+        g_list.append(obj_var[settings.objective] - t * one)
+        f = t + reg
+    else:
+        g_list.append(ca.log(k2) - math.log(settings.k2_cap) * one)
+        f = ca.log(c) + reg
+    x_parts = [u_cs] + ([u_io] if settings.iota is None else []) + [u_k1s, u_k2s, u_sg, t]
+    x = ca.vertcat(*x_parts)
+    g = ca.vertcat(*g_list)
+    big = 200.0
+    io_lo = math.log(2 * (1 + m))
+    lbx = [-big] + ([io_lo] if settings.iota is None else []) + [-big] * (3 * N) + [-big]
+    ubx = [big] + ([math.log(50.0)] if settings.iota is None else []) + [big] * (3 * N) + [big]
+    # start: closed-form c*, iota at its bound, gains a little above their bounds
+    iota0 = settings.iota if settings.iota is not None else 2 * (1 + m) * 1.001
+    cs0 = closed_form_c_star(pc, iota0)
+    start = _gains_at_bounds(pc, cs0, iota0, 1.01 * (1 + m))
+    x0 = [math.log(cs0)] + ([math.log(iota0)] if settings.iota is None else []) \
+        + list(np.log(start.k1 - bt * iota0 - 1)) \
+        + list(np.log(start.k2 - start.k1**2 * pc.k_m_bar**2 / 2 - 0.5)) + list(np.log(start.sigma))
+    x0.append(float(np.log({"k2": start.k2, "k1": start.k1, "sigma": start.sigma}.get(
+        settings.objective, start.k2).max())))
+    solver = ca.nlpsol("dptco_design", "ipopt", {"x": x, "f": f, "g": g},
+                       {"ipopt.print_level": 0, "ipopt.sb": "yes", "print_time": False,
+                        "ipopt.tol": settings.tol, "ipopt.acceptable_tol": 1e-9,
+                        "ipopt.max_iter": 3000})
+    t_start = time.perf_counter()
+    sol = solver(x0=x0, lbx=lbx, ubx=ubx, lbg=-np.inf, ubg=0.0)
+    wall = time.perf_counter() - t_start
+    stats = solver.stats()
+    xs = np.asarray(sol["x"]).ravel()
+    c_star_v = math.exp(xs[0])
+    iota_v = max(math.exp(xs[1]), 2 * (1 + m)) if settings.iota is None else settings.iota
+    pos = 1 if settings.iota is not None else 2
+    k1s_v = np.exp(xs[pos:pos + N])
+    k2s_v = np.exp(xs[pos + N:pos + 2 * N])
+    sg_v = np.exp(xs[pos + 2 * N:pos + 3 * N])
+    # polish: Ipopt meets bounds to its tolerance only; lift any gain below its margin bound
+    floor = _gains_at_bounds(pc, c_star_v, iota_v, 1 + m)
+    k1s_v = np.maximum(k1s_v, floor.k1 - bt * iota_v - 1)
+    k1_v = k1s_v + bt * iota_v + 1
+    k2s_floor = (floor.k2 - floor.k1**2 * pc.k_m_bar**2 / 2 - 0.5)
+    k2_v = np.maximum(k2s_v, k2s_floor) + k1_v**2 * pc.k_m_bar**2 / 2 + 0.5
+    sg_v = np.maximum(sg_v, floor.sigma)
+    gains = Gains(pc.c_of(c_star_v, iota_v), iota_v, k1_v, k2_v, sg_v)
+    report = {"status": stats["return_status"], "success": bool(stats["success"]),
+              "iterations": int(stats.get("iter_count", -1)), "objective": settings.objective,
+              "objective_value": float(sol["f"]), "margin": m, "wall_s": wall,
+              "max_constraint_violation": float(np.max(np.asarray(sol["g"]))),
+              "solver": "ipopt (CasADi nlpsol)"}
+    v = verify_gains(pc, gains)
+    result = DesignResult(gains, c_star_v, v, report)
+    if not stats["success"]:
+        raise ComputationError(f"Ipopt did not converge: {stats['return_status']} "
+                               f"after {report['iterations']} iterations", partial=result)
+    if not v.certified:
+        raise ComputationError("Ipopt converged but the designed gains fail the re-check of DC1-DC4 "
+                               "(numerical trouble; try a larger --margin)", partial=result)
+    return result
+
+
+def _gains_at_bounds(pc: ProblemConstants, c_star: float, iota: float, factor: float) -> Gains:
+    """Gains sitting at ``factor`` times the DC3/DC4 bounds for given (c*, iota)."""
+    c = pc.c_of(c_star, iota)
+    cD, cs = pc.c_Delta(c), pc.c_s(c)
+    Q = cD * cs / (c_star * pc.delta_low)
+    N = len(pc.k_m_bar)
+    k1 = np.full(N, factor * cs * (cD / (c_star * pc.delta_low) + 1) / 2 + pc.b_tilde * iota + 1)
+    k2 = factor * Q * pc.k_m_bar / 2 + k1**2 * pc.k_m_bar**2 / 2 + 0.5
+    sigma = np.full(N, factor * max(pc.b_tilde, Q))
+    return Gains(c, iota, k1, k2, sigma)

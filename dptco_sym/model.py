@@ -1,0 +1,597 @@
+"""Euler-Lagrange models (eq:Euler-Lag) and their Properties 1-3, derived with SymPy.
+
+A model is built from its inertia matrix ``M(q)`` with parameters ``theta``:
+
+* ``C(q, qdot)`` from Christoffel symbols of the first kind unless given;
+* Property 1: ``Mdot - 2C`` skew-symmetric, checked symbolically;
+* Property 2: the regressor ``Omega(q, qdot, x1, x2)`` with
+  ``M x1 + C x2 = Omega theta`` (the Jacobian of the left side in theta),
+  ``Omega(q, 0, 0, 0) = 0`` and the constant ``rho`` of
+  ``||Omega|| <= rho (||w|| + ||w||^2)``, ``w = [qdot; x1; x2]``;
+* Property 3: ``k_mlow I <= M(q) <= k_mbar I`` over a parameter box and all q.
+
+Built-ins: the paper's ``two_link`` arm and the planar n-link arm
+(:func:`planar_arm`), whose standard inertial parameters are regrouped into base
+parameters so that the regressor is linear in them.
+"""
+from __future__ import annotations
+
+import itertools
+import json
+from dataclasses import dataclass, field
+from functools import cached_property
+
+import casadi as ca
+import numpy as np
+import sympy as sp
+
+from .errors import ModelError
+from .expr import ExpressionError, matrix_to_casadi, parse_expression, symbols_vector
+
+_RNG_SEED = 20240521
+
+
+def _is_zero(expr: sp.Expr, symbols: list[sp.Symbol], rng: np.random.Generator) -> bool:
+    """Zero test: symbolic simplification first, then (if inconclusive) random points.
+
+    A nonzero value at a random point proves the expression nonzero; if every
+    point gives zero while SymPy cannot simplify, the expression is accepted.
+    """
+    if expr == 0:
+        return True
+    e = sp.expand(expr)
+    if e == 0 or sp.simplify(e) == 0:
+        return True
+    f = sp.lambdify(symbols, e, "numpy")
+    for _ in range(20):
+        vals = rng.uniform(-2.0, 2.0, size=len(symbols))
+        if abs(complex(f(*vals))) > 1e-9:
+            return False
+    return True
+
+
+@dataclass(frozen=True)
+class MassBounds:
+    """Property 3 constants and the states that attain them."""
+
+    k_m_low: float
+    k_m_bar: float
+    argmin: dict = field(default_factory=dict)
+    argmax: dict = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class RhoBound:
+    """Property 2 constant rho = max(a, b), with a and b the sups of the degree-1 and
+    degree-2 parts of ||Omega|| (spectral norm) over unit w."""
+
+    rho: float
+    linear_part: float
+    quadratic_part: float
+
+
+class ELModel:
+    """An Euler-Lagrange model ``M(q) qddot + C(q, qdot) qdot = tau`` with parameters theta.
+
+    Construct with :meth:`from_mass_matrix`, :func:`two_link` or :func:`planar_arm`.
+    Properties 1 and 2 are checked at construction; a violation raises ModelError.
+    """
+
+    def __init__(self, name: str, q: list[sp.Symbol], theta: list[sp.Symbol], M: sp.Matrix,
+                 C: sp.Matrix | None = None, q_bounds=None, notes: tuple[str, ...] = ()):
+        self.name = name
+        self.q = list(q)
+        self.theta = list(theta)
+        self.n, self.p = len(q), len(theta)
+        names = [s.name for s in self.q]
+        self.qdot = symbols_vector([f"{s}_dot" for s in names])
+        self.x1 = symbols_vector([f"x1_{k + 1}" for k in range(self.n)])
+        self.x2 = symbols_vector([f"x2_{k + 1}" for k in range(self.n)])
+        all_names = names + [s.name for s in self.theta] + [s.name for s in self.qdot + self.x1 + self.x2]
+        if len(set(all_names)) != len(all_names):
+            raise ModelError(f"model {name}: symbol names collide: {sorted(all_names)}")
+        M = sp.Matrix(M)
+        if M.shape != (self.n, self.n):
+            raise ModelError(f"model {name}: mass matrix must be {self.n}x{self.n} (one row per coordinate), got {M.shape}")
+        self._rng = np.random.default_rng(_RNG_SEED)
+        self.notes = list(notes)
+        self._check_mass_matrix(M)
+        self.M = M
+        self.coriolis_given = C is not None
+        self.C = sp.Matrix(C) if C is not None else self.christoffel_coriolis(M)
+        if self.C.shape != (self.n, self.n):
+            raise ModelError(f"model {name}: coriolis must be {self.n}x{self.n}, got {self.C.shape}")
+        self.q_bounds = q_bounds
+        self._check_property_1()
+        self.Omega = self._derive_regressor()
+
+    # ------------------------------------------------------------------ build
+    @classmethod
+    def from_mass_matrix(cls, name: str, coordinates, parameters, mass_matrix, coriolis=None,
+                         q_bounds=None) -> "ELModel":
+        """Parse string expressions (whitelist parser of :mod:`dptco_sym.expr`)."""
+        q = symbols_vector(coordinates)
+        theta = symbols_vector(parameters)
+        table = {s.name: s for s in q + theta}
+        try:
+            M = sp.Matrix([[parse_expression(e, table) for e in row] for row in mass_matrix])
+        except ExpressionError as exc:
+            raise ModelError(f"model.mass_matrix: {exc}") from None
+        C = None
+        if coriolis is not None:
+            qdot = [sp.Symbol(f"{c}_dot", real=True) for c in coordinates]
+            table.update({s.name: s for s in qdot})
+            try:
+                C = sp.Matrix([[parse_expression(e, table) for e in row] for row in coriolis])
+            except ExpressionError as exc:
+                raise ModelError(f"model.coriolis: {exc} (velocities are named <coordinate>_dot)") from None
+        return cls(name, q, theta, M, C, q_bounds=q_bounds)
+
+    def _check_mass_matrix(self, M: sp.Matrix) -> None:
+        syms = self.q + self.theta
+        for i in range(self.n):
+            for j in range(i + 1, self.n):
+                if not _is_zero(M[i, j] - M[j, i], syms, self._rng):
+                    raise ModelError(
+                        f"model {self.name}: mass matrix is not symmetric: M[{i}][{j}] = {M[i, j]} "
+                        f"but M[{j}][{i}] = {M[j, i]}")
+        extra = (M.free_symbols - set(syms))
+        if extra:
+            raise ModelError(f"model {self.name}: mass matrix uses unknown symbols {sorted(map(str, extra))}")
+        for th in self.theta:
+            for e in M:
+                if sp.diff(e, th, 2) != 0 and not _is_zero(sp.diff(e, th, 2), syms, self._rng):
+                    raise ModelError(f"model {self.name}: mass matrix is not linear in parameter {th} "
+                                     "(Property 2 needs M x1 + C x2 = Omega theta)")
+        M0 = M.subs({th: 0 for th in self.theta})
+        if any(not _is_zero(e, syms, self._rng) for e in M0):
+            raise ModelError(f"model {self.name}: mass matrix has a part that does not scale with any "
+                             f"parameter ({M0.tolist()}); Property 2 needs M x1 + C x2 = Omega theta, "
+                             "so give that part a parameter of its own")
+
+    def christoffel_coriolis(self, M: sp.Matrix) -> sp.Matrix:
+        """C_kj = sum_i c_ijk qdot_i, c_ijk = (dM_kj/dq_i + dM_ki/dq_j - dM_ij/dq_k) / 2."""
+        n = self.n
+        C = sp.zeros(n, n)
+        for k in range(n):
+            for j in range(n):
+                C[k, j] = sp.simplify(sum(
+                    sp.Rational(1, 2) * (sp.diff(M[k, j], self.q[i]) + sp.diff(M[k, i], self.q[j])
+                                         - sp.diff(M[i, j], self.q[k])) * self.qdot[i]
+                    for i in range(n)))
+        return C
+
+    @cached_property
+    def M_dot(self) -> sp.Matrix:
+        """dM/dt = sum_k dM/dq_k qdot_k."""
+        return sp.Matrix(self.n, self.n, lambda i, j: sum(
+            sp.diff(self.M[i, j], self.q[k]) * self.qdot[k] for k in range(self.n)))
+
+    def _check_property_1(self) -> None:
+        S = self.M_dot - 2 * self.C
+        syms = self.q + self.qdot + self.theta
+        for i in range(self.n):
+            for j in range(i, self.n):
+                if not _is_zero(S[i, j] + S[j, i], syms, self._rng):
+                    raise ModelError(
+                        f"model {self.name}: Property 1 fails: Mdot - 2C is not skew-symmetric; "
+                        f"(Mdot - 2C) + (Mdot - 2C)^T has entry [{i}][{j}] = {sp.simplify(S[i, j] + S[j, i])} "
+                        "(give no coriolis to use Christoffel symbols)")
+        self.skew_symmetric = True
+
+    def _derive_regressor(self) -> sp.Matrix:
+        lhs = self.M * sp.Matrix(self.x1) + self.C * sp.Matrix(self.x2)
+        Omega = sp.simplify(lhs.jacobian(self.theta))
+        syms = self.q + self.qdot + self.x1 + self.x2 + self.theta
+        remainder = lhs - Omega * sp.Matrix(self.theta)
+        if any(not _is_zero(e, syms, self._rng) for e in remainder):
+            raise ModelError(f"model {self.name}: M x1 + C x2 is not linear in theta; no regressor exists")
+        hess_zero = all(sp.diff(e, a, b) == 0 for e in Omega for a in self.theta for b in self.theta)
+        if not hess_zero:
+            raise ModelError(f"model {self.name}: regressor depends on theta (Hessian nonzero)")
+        at_rest = Omega.subs({s: 0 for s in self.qdot + self.x1 + self.x2})
+        if any(not _is_zero(e, syms, self._rng) for e in at_rest):
+            raise ModelError(f"model {self.name}: Omega(q, 0, 0, 0) != 0 (Property 2)")
+        return Omega
+
+    # -------------------------------------------------------------- checks
+    def regressor_checks(self) -> dict:
+        """Symbolic checks of Property 2: remainder zero, linear in theta, zero at rest."""
+        lhs = self.M * sp.Matrix(self.x1) + self.C * sp.Matrix(self.x2)
+        rem = sp.simplify(lhs - self.Omega * sp.Matrix(self.theta))
+        hess = [sp.diff(e, a, b) for e in self.Omega for a in self.theta for b in self.theta]
+        rest = sp.simplify(self.Omega.subs({s: 0 for s in self.qdot + self.x1 + self.x2}))
+        return {
+            "remainder_zero": all(e == 0 for e in rem),
+            "hessian_in_theta_zero": all(h == 0 for h in hess),
+            "zero_at_rest": all(e == 0 for e in rest),
+            "skew_symmetric": bool(self.skew_symmetric),
+        }
+
+    # --------------------------------------------------- Property 3 bounds
+    def periodic_coordinates(self) -> list[bool]:
+        """Whether M is 2 pi-periodic in each coordinate (then q ranges over [-pi, pi])."""
+        out = []
+        for k, qk in enumerate(self.q):
+            if qk not in self.M.free_symbols:
+                out.append(True)
+                continue
+            shifted = self.M.subs(qk, qk + 2 * sp.pi)
+            out.append(all(_is_zero(a - b, self.q + self.theta, self._rng)
+                           for a, b in zip(shifted, self.M)))
+        return out
+
+    def coordinate_box(self) -> list[tuple[float, float]] | None:
+        """The box of q over which Property 3 is evaluated, or None if unbounded."""
+        if self.q_bounds is not None:
+            return [tuple(b) for b in self.q_bounds]
+        periodic = self.periodic_coordinates()
+        if not all(periodic):
+            return None
+        return [(-np.pi, np.pi)] * self.n
+
+    @cached_property
+    def _M_numeric(self):
+        return sp.lambdify([self.q, self.theta], self.M, "numpy")
+
+    def mass_matrix_numeric(self, q, theta) -> np.ndarray:
+        return np.asarray(self._M_numeric(list(q), list(theta)), dtype=float)
+
+    def mass_bounds(self, theta_box) -> MassBounds:
+        """Property 3 over a parameter box and the coordinate box.
+
+        M is affine in theta, so lambda_max(M) is convex and lambda_min(M) concave in
+        theta: their extremes over the box lie at its vertices (exact). Over q a dense
+        grid plus random samples is refined by bounded local search (L-BFGS-B).
+        """
+        from scipy.optimize import minimize  # local refinement only
+
+        box_q = self.coordinate_box()
+        if box_q is None:
+            raise ModelError(
+                f"model {self.name}: M depends on a coordinate other than periodically and no "
+                "model.q_bounds were given; Property 3 (k_mlow I <= M <= k_mbar I) needs a box")
+        dep = [k for k, qk in enumerate(self.q) if qk in self.M.free_symbols]
+        vertices = list(itertools.product(*[(lo, hi) if lo != hi else (lo,) for lo, hi in theta_box]))
+        d = len(dep)
+        rng = np.random.default_rng(_RNG_SEED)
+        budget = max(2000, int(2e6 / max(1, len(vertices))))
+        per_axis = (max(9, int(budget ** (1.0 / max(d, 1)))) | 1) if d else 1  # odd: contains 0
+        if d:
+            axes = [np.linspace(box_q[k][0], box_q[k][1], per_axis) for k in dep]
+            grid = np.stack(np.meshgrid(*axes, indexing="ij"), -1).reshape(-1, d)
+            rand = rng.uniform([box_q[k][0] for k in dep], [box_q[k][1] for k in dep], size=(2000, d))
+            pts = np.vstack([grid, rand])
+        else:
+            pts = np.zeros((1, 0))
+        Mfun = sp.lambdify([[self.q[k] for k in dep], self.theta], list(self.M), "numpy")
+
+        def eig_at(qs: np.ndarray, th) -> np.ndarray:
+            cols = [qs[:, j] for j in range(d)]
+            raw = Mfun(cols, list(th))
+            mats = np.empty((qs.shape[0], self.n, self.n))
+            for i in range(self.n):
+                for j in range(self.n):
+                    mats[:, i, j] = np.broadcast_to(np.asarray(raw[i * self.n + j], dtype=float),
+                                                    qs.shape[0])
+            return np.linalg.eigvalsh(mats)
+
+        best_lo, best_hi = (np.inf, None), (-np.inf, None)
+        for th in vertices:
+            ev = eig_at(pts, th)
+            lo_vals, hi_vals = ev[:, 0], ev[:, -1]
+            for sign, vals, which in ((1.0, lo_vals, "lo"), (-1.0, hi_vals, "hi")):
+                order = np.argsort(sign * vals)[:3]
+                for idx in order:
+                    x0 = pts[idx]
+                    if d:
+                        res = minimize(lambda x: sign * eig_at(x[None, :], th)[0, 0 if which == "lo" else -1],
+                                       x0, method="L-BFGS-B", bounds=[box_q[k] for k in dep])
+                        val, xq = sign * float(res.fun), res.x
+                        if sign * val > sign * vals[idx]:
+                            val, xq = float(vals[idx]), x0
+                    else:
+                        val, xq = float(vals[idx]), x0
+                    if which == "lo" and val < best_lo[0]:
+                        best_lo = (val, (xq, th))
+                    if which == "hi" and val > best_hi[0]:
+                        best_hi = (val, (xq, th))
+        if best_lo[0] <= 0:
+            raise ModelError(f"model {self.name}: M is not positive definite over the box "
+                             f"(lambda_min = {best_lo[0]:.4g}); Property 3 fails")
+
+        def where(arg):
+            xq, th = arg
+            return {"q": {self.q[k].name: float(xq[j]) for j, k in enumerate(dep)},
+                    "theta": [float(t) for t in th]}
+
+        return MassBounds(float(best_lo[0]), float(best_hi[0]), where(best_lo[1]), where(best_hi[1]))
+
+    # --------------------------------------------------- Property 2 rho
+    def regressor_parts(self) -> tuple[sp.Matrix, sp.Matrix]:
+        """Split Omega into its degree-1 and degree-2 parts in w = [qdot; x1; x2]."""
+        s = sp.Symbol("_scale")
+        w = self.qdot + self.x1 + self.x2
+        scaled = self.Omega.subs({x: s * x for x in w}, simultaneous=True).applyfunc(sp.expand)
+        parts = []
+        for deg in (1, 2):
+            parts.append(scaled.applyfunc(lambda e: e.coeff(s, deg)))
+        rest = (scaled - parts[0] * s - parts[1] * s**2).applyfunc(sp.expand)
+        if any(e != 0 for e in rest):
+            raise ModelError(f"model {self.name}: Omega is not of degree 1 and 2 in w = [qdot, x1, x2]; "
+                             "the bound of Property 2 does not apply")
+        return parts[0], parts[1]
+
+    def rho_bound(self, samples: int = 20000) -> RhoBound:
+        """rho of Property 2 (spectral norm): max of the sups of the two homogeneous parts
+        over unit w; exact characterisation, evaluated by sampling and local refinement."""
+        from scipy.optimize import minimize
+
+        box_q = self.coordinate_box()
+        if box_q is None:
+            raise ModelError(f"model {self.name}: rho needs a coordinate box (model.q_bounds)")
+        lin, quad = self.regressor_parts()
+        w = self.qdot + self.x1 + self.x2
+        rng = np.random.default_rng(_RNG_SEED)
+        out = []
+        for part in (lin, quad):
+            f = sp.lambdify([self.q, w], part, "numpy")
+
+            def norm_at(qv, wv, f=f):
+                wv = wv / np.linalg.norm(wv)
+                return float(np.linalg.norm(np.asarray(f(list(qv), list(wv)), dtype=float), 2))
+
+            lo = np.array([b[0] for b in box_q])
+            hi = np.array([b[1] for b in box_q])
+            qs = rng.uniform(lo, hi, size=(samples, self.n))
+            ws = rng.normal(size=(samples, len(w)))
+            vals = np.array([norm_at(qs[k], ws[k]) for k in range(samples)])
+            best = float(vals.max())
+            for idx in np.argsort(-vals)[:5]:
+                x0 = np.concatenate([qs[idx], ws[idx]])
+                res = minimize(lambda x: -norm_at(np.clip(x[: self.n], lo, hi), x[self.n:]), x0,
+                               method="Nelder-Mead", options={"maxiter": 4000, "xatol": 1e-10, "fatol": 1e-12})
+                best = max(best, float(-res.fun))
+            out.append(best)
+        return RhoBound(max(out), out[0], out[1])
+
+    # ------------------------------------------------------------ numerics
+    def casadi_functions(self) -> dict[str, ca.Function]:
+        """Named CasADi functions M(q, theta), C(q, qdot, theta), Omega(q, qdot, x1, x2)."""
+        q = ca.SX.sym("q", self.n)
+        qd = ca.SX.sym("qdot", self.n)
+        x1 = ca.SX.sym("x1", self.n)
+        x2 = ca.SX.sym("x2", self.n)
+        th = ca.SX.sym("theta", self.p)
+        mp = {s: q[k] for k, s in enumerate(self.q)}
+        mp.update({s: qd[k] for k, s in enumerate(self.qdot)})
+        mp.update({s: x1[k] for k, s in enumerate(self.x1)})
+        mp.update({s: x2[k] for k, s in enumerate(self.x2)})
+        mp.update({s: th[k] for k, s in enumerate(self.theta)})
+        return {
+            "M": ca.Function("M", [q, th], [matrix_to_casadi(self.M, mp)], ["q", "theta"], ["M"]),
+            "C": ca.Function("C", [q, qd, th], [matrix_to_casadi(self.C, mp)],
+                             ["q", "qdot", "theta"], ["C"]),
+            "Omega": ca.Function("Omega", [q, qd, x1, x2], [matrix_to_casadi(self.Omega, mp)],
+                                 ["q", "qdot", "x1", "x2"], ["Omega"]),
+        }
+
+    # -------------------------------------------------------------- exports
+    def export_json(self) -> str:
+        """CONTRACT.md's ``regressor --format json`` document."""
+        doc = {
+            "coordinates": [s.name for s in self.q],
+            "velocities": [s.name for s in self.qdot],
+            "x1": [s.name for s in self.x1],
+            "x2": [s.name for s in self.x2],
+            "parameters": [s.name for s in self.theta],
+            "regressor": [[str(e) for e in self.Omega.row(i)] for i in range(self.n)],
+            "coriolis": [[str(e) for e in self.C.row(i)] for i in range(self.n)],
+            "mass_matrix": [[str(e) for e in self.M.row(i)] for i in range(self.n)],
+            "skew_symmetric": bool(self.skew_symmetric),
+        }
+        return json.dumps(doc, indent=2)
+
+    def export_latex(self) -> str:
+        """LaTeX equations for M, C and Omega with the parameter vector."""
+        lines = [
+            f"% Regressor of model {self.name}: M(q) x_1 + C(q, \\dot q) x_2 = \\Omega(q, \\dot q, x_1, x_2) \\theta",
+            "\\begin{align}",
+            f"M(q) &= {sp.latex(self.M)} \\\\",
+            f"C(q, \\dot q) &= {sp.latex(self.C)} \\\\",
+            f"\\theta &= {sp.latex(sp.Matrix(self.theta))} \\\\",
+            f"\\Omega(q, \\dot q, x_1, x_2) &= {sp.latex(self.Omega)}",
+            "\\end{align}",
+        ]
+        return "\n".join(lines) + "\n"
+
+    def _cse(self):
+        return sp.cse(list(self.Omega), symbols=sp.numbered_symbols("w"), optimizations="basic")
+
+    def export_c(self, function_name: str = "dptco_regressor") -> str:
+        """A C99 function writing Omega (row-major, n x p) with common subexpressions eliminated."""
+        subs, exprs = self._cse()
+        arg_map = {}
+        for name, syms in (("q", self.q), ("qdot", self.qdot), ("x1", self.x1), ("x2", self.x2)):
+            for k, s in enumerate(syms):
+                arg_map[s] = sp.Symbol(f"{name}[{k}]")
+        out = [
+            f"/* Regressor of model '{self.name}': M(q) x1 + C(q, qdot) x2 = Omega theta.",
+            f" * theta = [{', '.join(s.name for s in self.theta)}]; Omega is {self.n} x {self.p}, row-major. */",
+            "#include <math.h>",
+            "",
+            f"void {function_name}(const double *q, const double *qdot, const double *x1,",
+            f"                     const double *x2, double *Omega)",
+            "{",
+        ]
+        for sym, e in subs:
+            out.append(f"    const double {sym} = {sp.ccode(e.xreplace(arg_map), standard='C99')};")
+        for idx, e in enumerate(exprs):
+            out.append(f"    Omega[{idx}] = {sp.ccode(sp.sympify(e).xreplace(arg_map), standard='C99')};")
+        out.append("}")
+        return "\n".join(out) + "\n"
+
+    def export_python(self, function_name: str = "regressor") -> str:
+        """A Python module with a NumPy function ``regressor(q, qdot, x1, x2) -> (n, p) array``."""
+        from sympy.printing.numpy import NumPyPrinter
+
+        printer = NumPyPrinter({"fully_qualified_modules": True})
+        subs, exprs = self._cse()
+        arg_map = {}
+        for name, syms in (("q", self.q), ("qdot", self.qdot), ("x1", self.x1), ("x2", self.x2)):
+            for k, s in enumerate(syms):
+                arg_map[s] = sp.Symbol(f"{name}[{k}]")
+        out = [
+            f'"""Regressor of model {self.name!r}: M(q) x1 + C(q, qdot) x2 = Omega theta.',
+            "",
+            f"theta = [{', '.join(s.name for s in self.theta)}]; generated by dptco_sym.",
+            '"""',
+            "import numpy",
+            "",
+            f"PARAMETERS = {[s.name for s in self.theta]!r}",
+            "",
+            "",
+            f"def {function_name}(q, qdot, x1, x2):",
+            f'    """Omega as a ({self.n}, {self.p}) array."""',
+        ]
+        for sym, e in subs:
+            out.append(f"    {sym} = {printer.doprint(e.xreplace(arg_map))}")
+        rows = []
+        for i in range(self.n):
+            row = [printer.doprint(sp.sympify(exprs[i * self.p + j]).xreplace(arg_map))
+                   for j in range(self.p)]
+            rows.append("[" + ", ".join(row) + "]")
+        out.append(f"    return numpy.array([{', '.join(rows)}], dtype=float)")
+        return "\n".join(out) + "\n"
+
+    def export_casadi(self) -> ca.Function:
+        """The named CasADi function Omega(q, qdot, x1, x2)."""
+        return self.casadi_functions()["Omega"]
+
+
+# ---------------------------------------------------------------- built-ins
+def two_link() -> ELModel:
+    """The paper's two-link arm (Section 6): M and C as printed, theta = [p1, p2, p3]."""
+    q1, q2 = symbols_vector(["q1", "q2"])
+    p1, p2, p3 = symbols_vector(["p1", "p2", "p3"])
+    M = sp.Matrix([[p1 + 2 * p2 * sp.cos(q2), p3 + p2 * sp.cos(q2)],
+                   [p3 + p2 * sp.cos(q2), p3]])
+    q1d, q2d = sp.Symbol("q1_dot", real=True), sp.Symbol("q2_dot", real=True)
+    C = sp.Matrix([[-p2 * sp.sin(q2) * q2d, -p2 * sp.sin(q2) * (q1d + q2d)],
+                   [p2 * sp.sin(q2) * q1d, 0]])
+    return ELModel("two_link", [q1, q2], [p1, p2, p3], M, C)
+
+
+@dataclass(frozen=True)
+class PlanarArmDerivation:
+    """The regrouping of a planar arm: standard parameters phi, base parameters beta = R phi."""
+
+    standard: tuple[str, ...]
+    base: tuple[str, ...]
+    R: tuple[tuple[sp.Expr, ...], ...]
+    lengths: tuple[sp.Rational, ...]
+
+    def base_values(self, mass, com, inertia) -> tuple[float, ...]:
+        """beta from physical link data (the lengths are fixed by the model)."""
+        n = len(mass)
+        phi = {}
+        for i in range(n):
+            phi[f"J{i + 1}"] = inertia[i] + mass[i] * com[i] ** 2
+            phi[f"h{i + 1}"] = mass[i] * com[i]
+            phi[f"m{i + 1}"] = mass[i]
+        vec = np.array([phi[s] for s in self.standard], dtype=float)
+        return tuple(float(np.dot(np.array(row, dtype=float), vec)) for row in self.R)
+
+
+def planar_arm_standard_mass_matrix(lengths) -> tuple[list[sp.Symbol], list[sp.Symbol], sp.Matrix]:
+    """M(q) of a planar n-link revolute arm from its kinetic energy.
+
+    Per link i: mass m_i, first moment h_i = m_i c_i, second moment about its joint
+    J_i = I_i + m_i c_i^2. With phi_i = q_1 + ... + q_i, joint origin p_i and
+    e_i = (cos phi_i, sin phi_i), the kinetic energy is
+    ``T_i = m_i |p_i'|^2 / 2 + h_i phi_i' (p_i' . e_i^perp) + J_i phi_i'^2 / 2``.
+    """
+    n = len(lengths)
+    q = symbols_vector([f"q{i + 1}" for i in range(n)])
+    qd = symbols_vector([f"q{i + 1}_dot" for i in range(n)])
+    J = symbols_vector([f"J{i + 1}" for i in range(n)])
+    h = symbols_vector([f"h{i + 1}" for i in range(n)])
+    m = symbols_vector([f"m{i + 1}" for i in range(n)])
+    phis = [sum(q[: i + 1]) for i in range(n)]
+    phids = [sum(qd[: i + 1]) for i in range(n)]
+    px, py = sp.Integer(0), sp.Integer(0)
+    vx, vy = sp.Integer(0), sp.Integer(0)
+    T = 0
+    for i in range(n):
+        perp = (-sp.sin(phis[i]), sp.cos(phis[i]))
+        T += m[i] * (vx**2 + vy**2) / 2 + h[i] * phids[i] * (vx * perp[0] + vy * perp[1]) \
+            + J[i] * phids[i] ** 2 / 2
+        vx += -lengths[i] * sp.sin(phis[i]) * phids[i]
+        vy += lengths[i] * sp.cos(phis[i]) * phids[i]
+    T = sp.expand(T)
+    M = sp.Matrix(n, n, lambda a, b: sp.simplify(sp.diff(T, qd[a], qd[b])))
+    return q, J + h + m, M
+
+
+def planar_arm(lengths, name: str | None = None) -> tuple[ELModel, PlanarArmDerivation]:
+    """A planar n-link arm (n = 2..4) with its parameters regrouped into base parameters.
+
+    The mass matrix is linear in the 3n standard parameters phi = (J_i, h_i, m_i);
+    its coefficients are expanded in products of cos/sin of the joint angles, giving
+    an exact rational matrix K (rows: matrix entry x trigonometric monomial, columns:
+    phi). The reduced row echelon form of K with columns ordered (J, h, m) keeps the
+    pivot columns as base parameters and folds the others into them:
+    ``beta_j = phi_pivot(j) + sum_k R[j, k] phi_k``. For a planar arm this is the
+    classical grouping ``J_i^R = J_i + l_i^2 sum_{j>i} m_j``,
+    ``h_i^R = h_i + l_i sum_{j>i} m_j`` (i >= 2); h_1 does not appear and the masses are
+    absorbed, leaving 2n - 1 base parameters.
+    """
+    n = len(lengths)
+    if not 2 <= n <= 4:
+        raise ModelError(f"planar arm: 2 to 4 links supported, got {n}")
+    L = tuple(sp.nsimplify(float(l), rational=True) for l in lengths)
+    q, phi, M = planar_arm_standard_mass_matrix(L)
+    rows = []
+    for a in range(n):
+        for b in range(a, n):
+            coeffs = {}
+            for k, ph in enumerate(phi):
+                g = sp.expand(sp.expand_trig(sp.diff(M[a, b], ph)))
+                for term, c in g.as_coefficients_dict().items():
+                    coeffs.setdefault(term, [0] * len(phi))[k] += c
+            rows.extend(coeffs.values())
+    K = sp.Matrix(rows)
+    Rref, pivots = K.rref()
+    R = [tuple(Rref.row(r)) for r in range(len(pivots))]
+    base_names = [f"{phi[j].name}R" for j in pivots]
+    beta = symbols_vector(base_names)
+    # M as a function of beta: M = sum_j beta_j dM/dphi_pivot(j)
+    M_base = sp.zeros(n, n)
+    for j, piv in enumerate(pivots):
+        M_base += beta[j] * M.diff(phi[piv])
+    M_base = M_base.applyfunc(sp.simplify)
+    model = ELModel(name or f"planar_arm_{n}", q, beta, M_base,
+                    notes=("regrouped: " + "; ".join(
+                        f"{base_names[j]} = " + str(sum(R[j][k] * phi[k] for k in range(len(phi))))
+                        for j in range(len(pivots))),))
+    deriv = PlanarArmDerivation(tuple(s.name for s in phi), tuple(base_names), tuple(R), L)
+    return model, deriv
+
+
+def build_model(spec) -> tuple[ELModel, tuple[tuple[float, ...], ...] | None]:
+    """The model of a scenario's ``[model]`` section, and theta derived from links if any."""
+    if spec.kind == "two_link":
+        model = two_link()
+        if spec.q_bounds is not None:
+            model.q_bounds = spec.q_bounds
+        return model, None
+    if spec.kind == "planar_arm":
+        if spec.links is None and spec.theta is not None:
+            raise ModelError("planar_arm needs [model.links] with the link lengths (the regressor depends on them)")
+        model, deriv = planar_arm(spec.links.length)
+        model.q_bounds = spec.q_bounds
+        theta = deriv.base_values(spec.links.mass, spec.links.com, spec.links.inertia)
+        return model, (theta,) * 1
+    model = ELModel.from_mass_matrix("custom", spec.coordinates, spec.parameters, spec.mass_matrix,
+                                     spec.coriolis, q_bounds=spec.q_bounds)
+    return model, None

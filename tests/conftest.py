@@ -1,0 +1,52 @@
+"""Shared helpers: scenario variants written to temporary files, CLI runs."""
+from __future__ import annotations
+
+import copy
+import json
+import subprocess
+import sys
+import tomllib
+from pathlib import Path
+
+import pytest
+import tomli_w
+
+ROOT = Path(__file__).resolve().parents[1]
+PAPER = ROOT / "examples" / "paper.toml"
+POLAR = ROOT / "examples" / "polar_arm.toml"
+
+
+def paper_dict() -> dict:
+    return tomllib.loads(PAPER.read_text())
+
+
+def write_scenario(tmp_path: Path, doc: dict, name: str = "s.toml") -> Path:
+    path = tmp_path / name
+    path.write_text(tomli_w.dumps(doc))
+    return path
+
+
+def variant(tmp_path: Path, edit, base: Path = PAPER, name: str = "s.toml") -> Path:
+    """Copy of a scenario with ``edit(doc)`` applied."""
+    doc = copy.deepcopy(tomllib.loads(base.read_text()))
+    edit(doc)
+    return write_scenario(tmp_path, doc, name)
+
+
+def run_cli(*args: str, timeout: float = 600) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "dptco_sym.cli", *map(str, args)],
+                          capture_output=True, text=True, timeout=timeout, cwd=ROOT)
+
+
+def run_json(*args: str) -> dict:
+    res = run_cli(*args)
+    assert res.returncode == 0, res.stderr
+    return json.loads(res.stdout)
+
+
+@pytest.fixture(scope="session")
+def paper_system():
+    from dptco_sym.scenario import load_scenario
+    from dptco_sym.system import build_system
+
+    return build_system(load_scenario(PAPER))
