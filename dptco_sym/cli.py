@@ -114,7 +114,7 @@ def cmd_simulate(args) -> int:
     t_eval = _parse_t_eval(args.t_eval)
     settings = SimulationSettings.from_scenario(system.scenario, method=args.method,
                                                 physical_stop=args.stop_distance, progress=not args.quiet,
-                                                rk4_step=args.h)
+                                                rk4_step=args.h, max_num_steps=args.max_steps)
     out = Path(args.out)
     try:
         result = simulate(system, settings, t_eval=t_eval)
@@ -200,6 +200,7 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--stop-distance", type=float, default=1e-3,
                    help="physical/rk4: stop this far before T (default 1e-3)")
     s.add_argument("--h", type=float, default=1e-5, help="rk4 step (default 1e-5)")
+    s.add_argument("--max-steps", type=int, help="CVODES steps allowed per segment (default 200000)")
     s.add_argument("--quiet", action="store_true", help="no progress bar")
     s.set_defaults(func=cmd_simulate)
 

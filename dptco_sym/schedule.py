@@ -137,16 +137,25 @@ class Schedule:
         antider = sp.integrate(self.mu_of_tau.subs(_tau, r), r)
         return sp.simplify(antider.subs(r, T) - antider.subs(r, _tau))
 
-    def s_of_t(self, t) -> np.ndarray:
-        """mu-clock value of physical times t < T + t0 (inf where it overflows)."""
+    def s_of_remaining(self, tau) -> np.ndarray:
+        """mu-clock value at remaining time tau = T + t0 - t (inf where it overflows).
+        Pass tau itself near T: recovering it from t loses its relative precision."""
         f = sp.lambdify(_tau, self.s_of_tau, ["scipy", "numpy"])
         with np.errstate(over="ignore", invalid="ignore"):
-            out = np.asarray(f(self.remaining(t)), dtype=float)
+            out = np.asarray(f(np.asarray(tau, dtype=float)), dtype=float)
         return np.where(np.isfinite(out), out, np.inf)
+
+    def s_of_t(self, t) -> np.ndarray:
+        """mu-clock value of physical times t < T + t0 (inf where it overflows)."""
+        return self.s_of_remaining(self.remaining(t))
 
     # ------------------------------------------------------------- CasADi
     def casadi_g_of_ell(self, ell):
         return to_casadi(self.g_of_ell, {_ell: ell})
+
+    def casadi_tau_of_ell(self, ell):
+        """Remaining time T + t0 - t at ln mu = ell, as a CasADi expression."""
+        return to_casadi(self.tau_of_ell, {_ell: ell})
 
     def casadi_mu_of_t(self, t):
         """mu and mu_dot as CasADi expressions of physical time."""

@@ -1,0 +1,272 @@
+"""The closed loop (eq:dot_varpi)-(eq:dot_hat_theta) as CasADi expressions.
+
+Two formulations of the same dynamics (DESIGN.md, "Numerics"):
+
+``physical``: time t, state ``x = [varpi; v; q; qdot; theta_hat]`` (block-major,
+agent-major inside each block), with the controller (eq:pi^i), (eq:z_1^i),
+(eq:z_2^i), (eq:varsigma^i) and the auxiliary systems acting on
+``ybar = y - omega`` (NOTES.md, simulation section).
+
+``scaled``: the mu-clock ``ds = mu dt`` and the prescribed-time mapped errors
+(eq:tilde_e_r), state ``X = [e~_varpi; e~_v; e~_s1; e~_s2; theta_hat; ell; m]`` with
+``e~_r = mu^iota [e_varpi; e_v]``, ``e~_s = [mu^iota e_y; mu^(iota-1)(qdot + mu k1 e_y)]``,
+``ell = ln mu`` and ``m`` an auxiliary copy of the mean of ``e~_v``. In s:
+
+* ``de~_varpi/ds = iota g e~_varpi + D``, ``D = -c (Lbar X_r + e~_v + H X_r)``,
+  ``X_r = e~_varpi + e~_s1``, ``g = mu_dot / mu^2``;
+* ``de~_v/ds = iota g (e~_v - m) + c Lbar X_r`` and ``dm/ds = (iota g + 1)(mean(e~_v) - m)``:
+  the consensus direction ``psi_1`` (identically zero by Proposition 1, unstable with
+  rate ``iota g`` in these coordinates) is removed without coupling every agent to
+  every other: ``m`` gives an arrowhead Jacobian, and ``mean(e~_v) - m`` decays like ``e^-s``;
+* ``de~_s1/ds = iota g e~_s1 + e~_s2 - k1 e~_s1 - D``;
+* ``M de~_s2/ds = -k2 e~_s2 + Omega^ (theta - theta_hat) - mu^-1 C(q, qdot) e~_s2 - M k1 D``,
+  with ``Omega^ = mu^(iota-2) Omega(q, qdot, z1, z2) = Omega(q, qdot, z^1, z^2 / mu)``
+  (Omega is linear in (x1, x2)), ``z^1 = ((iota-1) g + k1) qd^ + iota k1 g e~_s1``,
+  ``z^2 = k1 e~_s1``, ``qd^ = e~_s2 - k1 e~_s1``, ``qdot = mu^(1-iota) qd^``;
+* ``dtheta_hat/ds = 2 Omega^T e~_s2 - sigma theta_hat``;  ``dell/ds = g(ell)``.
+
+Every coefficient is bounded as mu -> infinity, mu enters only as ``exp(-k ell)``,
+and positions are rebuilt as ``q = z* + omega + mu^-iota X_r`` (never differenced).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import cached_property
+
+import casadi as ca
+import numpy as np
+
+from .system import Gains, NetworkedSystem
+
+
+@dataclass(frozen=True)
+class Layout:
+    """Index ranges of the state blocks."""
+
+    N: int
+    n: int
+    p: int
+
+    def physical_slices(self) -> dict[str, slice]:
+        Nn, Np = self.N * self.n, self.N * self.p
+        return {"varpi": slice(0, Nn), "v": slice(Nn, 2 * Nn), "q": slice(2 * Nn, 3 * Nn),
+                "qdot": slice(3 * Nn, 4 * Nn), "theta_hat": slice(4 * Nn, 4 * Nn + Np)}
+
+    def scaled_slices(self) -> dict[str, slice]:
+        Nn, Np = self.N * self.n, self.N * self.p
+        base = 4 * Nn + Np
+        return {"e_varpi": slice(0, Nn), "e_v": slice(Nn, 2 * Nn), "e_s1": slice(2 * Nn, 3 * Nn),
+                "e_s2": slice(3 * Nn, 4 * Nn), "theta_hat": slice(4 * Nn, base),
+                "ell": slice(base, base + 1), "m": slice(base + 1, base + 1 + self.n)}
+
+    @property
+    def n_physical(self) -> int:
+        return 4 * self.N * self.n + self.N * self.p
+
+    @property
+    def n_scaled(self) -> int:
+        return self.n_physical + 1 + self.n
+
+
+def _agent(vec, i: int, width: int):
+    return vec[i * width:(i + 1) * width]
+
+
+class ClosedLoop:
+    """The closed loop of one networked system for given gains (CasADi SX functions)."""
+
+    def __init__(self, system: NetworkedSystem, gains: Gains | None = None):
+        self.system = system
+        self.gains = gains or system.gains
+        self.layout = Layout(system.N, system.n, system.p)
+        fns = system.model.casadi_functions()
+        self._M, self._C, self._Omega = fns["M"], fns["C"], fns["Omega"]
+        self.z_star = system.z_star
+        self.offsets = system.objective.offsets
+        self.grad_at_opt = system.objective.gradient(np.tile(self.z_star, (system.N, 1)))
+
+    # ---------------------------------------------------------- helpers
+    def _laplacian_times(self, x, n: int):
+        """(L kron I_n) x from the edge list (sparse: each edge touches two agents)."""
+        N = self.layout.N
+        out = [ca.SX.zeros(n) for _ in range(N)]
+        for i, j, w in self.system.graph.edges:
+            d = w * (_agent(x, i, n) - _agent(x, j, n))
+            out[i] = out[i] + d
+            out[j] = out[j] - d
+        return out
+
+    # ------------------------------------------------------- physical
+    @cached_property
+    def physical(self) -> ca.Function:
+        """f(t, x) -> xdot on [t0, T + t0) (eq:dot_varpi)-(eq:dot_hat_theta)."""
+        L, g = self.layout, self.gains
+        N, n, p = L.N, L.n, L.p
+        t = ca.SX.sym("t")
+        x = ca.SX.sym("x", L.n_physical)
+        sl = L.physical_slices()
+        varpi, v, q, qd, th = (x[sl[k]] for k in ("varpi", "v", "q", "qdot", "theta_hat"))
+        mu, mu_dot = self.system.schedule.casadi_mu_of_t(t)
+        mu_t = mu_dot / mu
+        ybar = ca.vertcat(*[_agent(q, i, n) - ca.DM(self.offsets[i]) for i in range(N)])
+        chi = self._laplacian_times(ybar, n)
+        d_varpi, d_v, d_q, d_qd, d_th = [], [], [], [], []
+        for i in range(N):
+            qi, qdi, thi = _agent(q, i, n), _agent(qd, i, n), _agent(th, i, p)
+            yb = _agent(ybar, i, n)
+            grad = self.system.objective.casadi_gradient(i, yb)
+            d_varpi.append(-g.c * mu * (grad + chi[i] + _agent(v, i, n)))
+            d_v.append(g.c * mu * chi[i])
+            e_y = yb - _agent(varpi, i, n)
+            k1, k2, sg = g.k1[i], g.k2[i], g.sigma[i]
+            z1 = ((g.iota - 1) * mu_t + k1 * mu) * qdi + g.iota * k1 * mu * mu_t * e_y
+            z2 = k1 * mu * e_y
+            Om = self._Omega(qi, qdi, z1, z2)
+            s = qdi + k1 * mu * e_y
+            tau = -k2 * mu * s - ca.mtimes(Om, thi)
+            th_true = ca.DM(self.system.theta[i])
+            Mi = self._M(qi, th_true)
+            Ci = self._C(qi, qdi, th_true)
+            d_q.append(qdi)
+            d_qd.append(ca.solve(Mi, tau - ca.mtimes(Ci, qdi)))
+            d_th.append(2 * mu ** (2 * g.iota - 2) * ca.mtimes(Om.T, s) - sg * mu * thi)
+        rhs = ca.vertcat(*(d_varpi + d_v + d_q + d_qd + d_th))
+        return ca.Function("physical_rhs", [t, x], [rhs], ["t", "x"], ["xdot"])
+
+    @cached_property
+    def physical_tau(self) -> ca.Function:
+        """tau(t, x) = pi (eq:pi^i), all agents stacked."""
+        L, g = self.layout, self.gains
+        N, n, p = L.N, L.n, L.p
+        t = ca.SX.sym("t")
+        x = ca.SX.sym("x", L.n_physical)
+        sl = L.physical_slices()
+        varpi, q, qd, th = (x[sl[k]] for k in ("varpi", "q", "qdot", "theta_hat"))
+        mu, mu_dot = self.system.schedule.casadi_mu_of_t(t)
+        mu_t = mu_dot / mu
+        taus = []
+        for i in range(N):
+            qi, qdi, thi = _agent(q, i, n), _agent(qd, i, n), _agent(th, i, p)
+            e_y = qi - ca.DM(self.offsets[i]) - _agent(varpi, i, n)
+            k1, k2 = g.k1[i], g.k2[i]
+            z1 = ((g.iota - 1) * mu_t + k1 * mu) * qdi + g.iota * k1 * mu * mu_t * e_y
+            z2 = k1 * mu * e_y
+            taus.append(-k2 * mu * (qdi + k1 * mu * e_y) - ca.mtimes(self._Omega(qi, qdi, z1, z2), thi))
+        return ca.Function("physical_tau", [t, x], [ca.vertcat(*taus)], ["t", "x"], ["tau"])
+
+    # -------------------------------------------------------- scaled
+    @cached_property
+    def scaled(self) -> ca.Function:
+        """F(X) -> dX/ds, autonomous in the mu-clock (see the module docstring)."""
+        L, g = self.layout, self.gains
+        N, n, p = L.N, L.n, L.p
+        X = ca.SX.sym("X", L.n_scaled)
+        sl = L.scaled_slices()
+        ev, eV, e1, e2, th = (X[sl[k]] for k in ("e_varpi", "e_v", "e_s1", "e_s2", "theta_hat"))
+        ell, m = X[sl["ell"]], X[sl["m"]]
+        gg = self.system.schedule.casadi_g_of_ell(ell)
+        inv_mu_iota = ca.exp(-g.iota * ell)
+        inv_mu = ca.exp(-ell)
+        Xr = ev + e1
+        LX = self._laplacian_times(Xr, n)
+        mean_eV = sum(_agent(eV, i, n) for i in range(N)) / N
+        d_ev, d_eV, d_e1, d_e2, d_th = [], [], [], [], []
+        for i in range(N):
+            Xri, evi, eVi, e1i, e2i, thi = (_agent(Xr, i, n), _agent(ev, i, n), _agent(eV, i, n),
+                                           _agent(e1, i, n), _agent(e2, i, n), _agent(th, i, p))
+            k1, k2, sg = g.k1[i], g.k2[i], g.sigma[i]
+            D = -g.c * (LX[i] + eVi + self.system.objective.casadi_gradient_difference(i, Xri))
+            d_ev.append(g.iota * gg * evi + D)
+            d_eV.append(g.iota * gg * (eVi - m) + g.c * LX[i])
+            d_e1.append(g.iota * gg * e1i + e2i - k1 * e1i - D)
+            qd_hat = e2i - k1 * e1i
+            qi = ca.DM(self.z_star + self.offsets[i]) + inv_mu_iota * Xri
+            qdi = ca.exp((1 - g.iota) * ell) * qd_hat
+            zh1 = ((g.iota - 1) * gg + k1) * qd_hat + g.iota * k1 * gg * e1i
+            zh2 = k1 * e1i
+            Om_hat = self._Omega(qi, qdi, zh1, inv_mu * zh2)
+            th_true = ca.DM(self.system.theta[i])
+            Mi = self._M(qi, th_true)
+            Ci = self._C(qi, qdi, th_true)
+            force = -k2 * e2i + ca.mtimes(Om_hat, th_true - thi) - inv_mu * ca.mtimes(Ci, e2i)
+            d_e2.append(ca.solve(Mi, force) - k1 * D)
+            d_th.append(2 * ca.mtimes(Om_hat.T, e2i) - sg * thi)
+        d_ell = gg
+        d_m = (g.iota * gg + 1) * (mean_eV - m)
+        rhs = ca.vertcat(*(d_ev + d_eV + d_e1 + d_e2 + d_th), d_ell, d_m)
+        return ca.Function("scaled_rhs", [X], [rhs], ["X"], ["dXds"])
+
+    # ------------------------------------------------- coordinate maps
+    def scaled_from_physical(self, t: float, x: np.ndarray) -> np.ndarray:
+        """X at physical time t < T + t0 from the physical state x (used for initial values)."""
+        L, g = self.layout, self.gains
+        N, n = L.N, L.n
+        sl = L.physical_slices()
+        ell = float(self.system.schedule.ell(t))
+        mu_i = np.exp(g.iota * ell)
+        varpi = x[sl["varpi"]].reshape(N, n)
+        v = x[sl["v"]].reshape(N, n)
+        q = x[sl["q"]].reshape(N, n)
+        qd = x[sl["qdot"]].reshape(N, n)
+        e_varpi = varpi - self.z_star
+        e_v = v + self.grad_at_opt
+        e_y = q - self.offsets - varpi
+        e_s1 = mu_i * e_y
+        e_s2 = np.exp((g.iota - 1) * ell) * (qd + np.exp(ell) * g.k1[:, None] * e_y)
+        X = np.concatenate([(mu_i * e_varpi).ravel(), (mu_i * e_v).ravel(), e_s1.ravel(), e_s2.ravel(),
+                            x[sl["theta_hat"]], [ell], (mu_i * e_v).mean(axis=0)])
+        return X
+
+    @cached_property
+    def physical_from_scaled(self) -> ca.Function:
+        """(X) -> (tau_remaining, varpi, v, y, qdot, tau, theta_hat), without cancellation."""
+        L, g = self.layout, self.gains
+        N, n, p = L.N, L.n, L.p
+        X = ca.SX.sym("X", L.n_scaled)
+        sl = L.scaled_slices()
+        ev, eV, e1, e2, th = (X[sl[k]] for k in ("e_varpi", "e_v", "e_s1", "e_s2", "theta_hat"))
+        ell = X[sl["ell"]]
+        inv = ca.exp(-g.iota * ell)
+        gg = self.system.schedule.casadi_g_of_ell(ell)
+        varpi, v, y, qdot, tau = [], [], [], [], []
+        for i in range(N):
+            evi, eVi, e1i, e2i, thi = (_agent(ev, i, n), _agent(eV, i, n), _agent(e1, i, n),
+                                      _agent(e2, i, n), _agent(th, i, p))
+            k1, k2 = g.k1[i], g.k2[i]
+            vp = ca.DM(self.z_star) + inv * evi
+            varpi.append(vp)
+            v.append(-ca.DM(self.grad_at_opt[i]) + inv * eVi)
+            qi = ca.DM(self.z_star + self.offsets[i]) + inv * (evi + e1i)
+            y.append(qi)
+            qd_hat = e2i - k1 * e1i
+            qdi = ca.exp((1 - g.iota) * ell) * qd_hat
+            qdot.append(qdi)
+            zh1 = ((g.iota - 1) * gg + k1) * qd_hat + g.iota * k1 * gg * e1i
+            Om_hat = self._Omega(qi, qdi, zh1, ca.exp(-ell) * k1 * e1i)
+            tau.append(-ca.exp((2 - g.iota) * ell) * (k2 * e2i + ca.mtimes(Om_hat, thi)))
+        tau_rem = self.system.schedule.casadi_tau_of_ell(ell)
+        outs = [tau_rem, ca.vertcat(*varpi), ca.vertcat(*v), ca.vertcat(*y), ca.vertcat(*qdot),
+                ca.vertcat(*tau), th]
+        return ca.Function("physical_from_scaled", [X], outs, ["X"],
+                           ["remaining", "varpi", "v", "y", "qdot", "tau", "theta_hat"])
+
+    # ----------------------------------------------------- after T
+    @cached_property
+    def free(self) -> ca.Function:
+        """After T (NOTES.md point 6): tau = 0, M qddot = -C qdot; state [q; qdot]."""
+        L = self.layout
+        N, n = L.N, L.n
+        x = ca.SX.sym("x", 2 * N * n)
+        q, qd = x[: N * n], x[N * n:]
+        acc = []
+        for i in range(N):
+            qi, qdi = _agent(q, i, n), _agent(qd, i, n)
+            th_true = ca.DM(self.system.theta[i])
+            acc.append(ca.solve(self._M(qi, th_true), -ca.mtimes(self._C(qi, qdi, th_true), qdi)))
+        return ca.Function("free_rhs", [x], [ca.vertcat(qd, *acc)], ["x"], ["xdot"])
+
+    # ------------------------------------------------------ initial
+    def initial_physical(self) -> np.ndarray:
+        ini = self.system.scenario.initial
+        return np.concatenate([np.ravel(ini.varpi), np.ravel(ini.v), np.ravel(ini.y), np.ravel(ini.qdot),
+                               np.ravel(ini.theta_hat)]).astype(float)

@@ -1,0 +1,493 @@
+"""Closed-loop simulation from t0, through the prescribed time T, to t_end.
+
+Methods (``SimulationSettings.method``):
+
+``scaled`` (default)
+    CVODES (BDF, Newton, analytic Jacobian by AD) on the mu-clock formulation of
+    :mod:`dptco_sym.closed_loop`; reaches ``T + t0 - closest`` (default 1e-9) at a
+    cost that does not grow as ``closest -> 0``.
+``physical``
+    CVODES on the plain closed loop in t, stopped ``physical_stop`` before T. The
+    states are differences of nearly equal numbers multiplied by growing powers of
+    mu, so CVODES stalls as T approaches (CV_TOO_MUCH_WORK / error-test failures at a
+    collapsing step) somewhere below ``T - 1e-4`` for the paper's case; see docs.
+``rk4``
+    The paper's fixed-step RK4 (h = 1e-5), compiled by CasADi (``mapaccum``); it
+    becomes unstable shortly before T, where the closed loop's fast modes grow like mu.
+
+After the pre-T phase the auxiliary states and theta_hat are frozen, tau = 0 and
+the arms follow their free dynamics to t_end (NOTES.md point 6). No integrator
+ever steps past T: each call ends at the end of its segment and CVODES stops
+exactly there (checked in the tests).
+
+A failed integration raises :class:`~dptco_sym.errors.ComputationError` whose
+``partial`` is the :class:`SimulationResult` up to the failure.
+"""
+from __future__ import annotations
+
+import json
+import math
+import sys
+import time
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+
+import casadi as ca
+import numpy as np
+
+from .closed_loop import ClosedLoop
+from .errors import ComputationError
+from .system import Gains, NetworkedSystem
+
+METHODS = ("scaled", "physical", "rk4")
+S_CAP = 1e12  #: largest mu-clock value integrated (s has no useful relative precision beyond)
+
+
+@dataclass(frozen=True)
+class SimulationSettings:
+    """Integrator settings; every field has a default that reproduces the paper's case."""
+
+    method: str = "scaled"          #: scaled | physical | rk4
+    t_end: float = 5.0              #: end of the run (after T the arms move freely)
+    rtol: float = 1e-10             #: CVODES relative tolerance
+    atol: float = 1e-12             #: CVODES absolute tolerance
+    closest: float = 1e-9           #: scaled: stop this far before T (remaining time)
+    physical_stop: float = 1e-3     #: physical and rk4: stop this far before T
+    rk4_step: float = 1e-5          #: rk4 step h
+    segments: int = 40              #: integrator calls before T (progress, partial results)
+    points_per_segment: int = 20    #: output points per segment
+    post_points: int = 100          #: output points after T
+    max_num_steps: int = 200000     #: CVODES steps allowed per segment
+    linear_solver: str = "csparse"  #: CasADi linear solver for the Newton systems
+    progress: bool = False          #: tqdm progress bar on stderr (shown after 2 s)
+    jit: bool = False               #: compile the vector field to C (cached by expression hash)
+
+    @classmethod
+    def from_scenario(cls, sc, **overrides) -> "SimulationSettings":
+        sim = sc.simulation
+        kw = dict(t_end=sim.t_end, rtol=sim.rtol, atol=sim.atol, closest=sim.closest)
+        kw.update({k: v for k, v in overrides.items() if v is not None})
+        return cls(**kw)
+
+
+@dataclass
+class SimulationResult:
+    """A closed-loop trajectory with CONTRACT.md's names; arrays are (K, N, n) or (K, N, p)."""
+
+    method: str
+    t: np.ndarray
+    y: np.ndarray
+    varpi: np.ndarray
+    v: np.ndarray
+    qdot: np.ndarray
+    tau: np.ndarray
+    theta_hat: np.ndarray
+    ybar_error: np.ndarray          #: ybar - z*, computed without cancellation
+    global_gradient: np.ndarray     #: ||sum_i grad f^i(ybar^i)|| (the paper's gradient figure)
+    z_star: np.ndarray
+    T: float
+    t0: float
+    t_end: float
+    closest_to_T: float | None
+    error_at_T: float | None
+    pre_T: np.ndarray               #: mask of the points before the switch
+    scaled: dict = field(default_factory=dict)   #: s, e_r_tilde, e_s_tilde (pre-T, scaled method)
+    stats: dict = field(default_factory=dict)
+    wall_s: float = 0.0
+    failure: str | None = None
+    settings: SimulationSettings | None = None
+
+    def summary(self) -> dict:
+        """CONTRACT.md's summary.json (floats, None where undefined)."""
+        def num(x):
+            return None if x is None or not math.isfinite(float(x)) else float(x)
+        err_end = None
+        if len(self.t) and self.t[-1] >= self.t_end - 1e-12 and self.failure is None:
+            err_end = float(np.max(np.linalg.norm(self.ybar_error[-1], axis=1)))
+        doc = {
+            "z_star": [float(x) for x in self.z_star], "T": self.T, "t0": self.t0, "t_end": self.t_end,
+            "closest_to_T": num(self.closest_to_T), "error_at_T": num(self.error_at_T),
+            "error_at_t_end": num(err_end),
+            "tau_max": num(np.max(np.abs(self.tau))) if self.tau.size else None,
+            "wall_s": self.wall_s, "method": self.method, "nsteps": int(self.stats.get("nsteps", 0)),
+            "stats": {k: (float(v) if isinstance(v, (int, float, np.floating)) else v)
+                      for k, v in self.stats.items()},
+        }
+        if self.scaled.get("e_r_tilde") is not None and len(self.scaled["e_r_tilde"]):
+            doc["scaled_error_max"] = {"e_r_tilde": float(np.max(np.linalg.norm(self.scaled["e_r_tilde"], axis=1))),
+                                       "e_s_tilde": float(np.max(np.linalg.norm(self.scaled["e_s_tilde"], axis=1)))}
+        if self.failure:
+            doc["failure"] = self.failure
+        return doc
+
+    def at(self, t: float) -> int:
+        """Index of grid time t (exact match required)."""
+        idx = np.nonzero(self.t == t)[0]
+        if not idx.size:
+            raise KeyError(f"t = {t} is not on the output grid (pass it in t_eval)")
+        return int(idx[0])
+
+    def plot(self, out_dir: str | Path | None = None):
+        """The paper's two figures (gradient norm, formation); saved as PNG if out_dir is given."""
+        from . import plots
+
+        return plots.paper_figures(self, out_dir)
+
+
+# --------------------------------------------------------------- helpers
+def _readable(exc: Exception, where: str) -> str:
+    text = str(exc)
+    hints = {
+        "CV_TOO_MUCH_WORK": "the integrator took max_num_steps steps without reaching the next output time: "
+                            "increase max_num_steps, stop further from T, or use --method scaled",
+        "CV_ERR_FAILURE": "the step size collapsed (repeated error-test failures): the closed loop is too stiff in "
+                          "this formulation here; stop further from T or use --method scaled",
+        "CV_CONV_FAILURE": "Newton iterations failed to converge at a collapsing step size: stop further from T or "
+                           "use --method scaled",
+        "CV_TOO_CLOSE": "the output interval is too short for the integrator",
+        "CV_RHSFUNC_FAIL": "the vector field returned non-finite values",
+    }
+    for flag, hint in hints.items():
+        if flag in text:
+            return f"{flag} {where}: {hint}"
+    first = text.strip().splitlines()[-1] if text.strip() else type(exc).__name__
+    return f"integrator failure {where}: {first}"
+
+
+def _progress(total: int, enabled: bool, desc: str):
+    if not enabled:
+        return None
+    from tqdm import tqdm
+
+    return tqdm(total=total, desc=desc, unit="seg", delay=2.0, file=sys.stderr, leave=False)
+
+
+def _cvodes(name: str, rhs_expr, x, p, settings: SimulationSettings, grid: np.ndarray) -> ca.Function:
+    opts = {"abstol": settings.atol, "reltol": settings.rtol, "max_num_steps": settings.max_num_steps,
+            "linear_solver": settings.linear_solver, "newton_scheme": "direct"}
+    dae = {"x": x, "p": p, "ode": rhs_expr}
+    return ca.integrator(name, "cvodes", dae, 0.0, list(grid), opts)
+
+
+def _accumulate(stats: dict, new: dict) -> None:
+    for key in ("nsteps", "nfevals", "n_call_jacF", "netfails", "nncfails", "nniters", "nlinsetups"):
+        stats[key] = stats.get(key, 0) + int(new.get(key, 0))
+    stats["njevals"] = stats.get("n_call_jacF", 0)
+    stats["hlast"] = float(new.get("hlast", float("nan")))
+
+
+def _segments(start: float, stop: float, breakpoints, n_segments: int, geometric_in=None) -> np.ndarray:
+    """Segment boundaries from start to stop including every breakpoint."""
+    if geometric_in is not None:  # geometric in the remaining time, plus uniform in t
+        T_end = geometric_in
+        base = np.concatenate([T_end - np.geomspace(T_end - start, T_end - stop, n_segments + 1),
+                               np.linspace(start, T_end, n_segments + 1)[:-1]])
+    else:
+        base = np.linspace(start, stop, n_segments + 1)
+    keep = set(float(b) for b in breakpoints if start < b < stop)   # user times are kept exactly
+    cand = np.unique(np.concatenate([[start, stop], [b for b in base if start < b < stop], sorted(keep)]))
+    out = [cand[0]]
+    for b in cand[1:]:
+        if b - out[-1] > 1e-6 * max(abs(b), 1e-4):  # relative to the point itself
+            out.append(b)
+        elif b in keep or b == cand[-1]:
+            out[-1] = b   # replace a near-duplicate by the point that must be on the grid
+    return np.array(out)
+
+
+# --------------------------------------------------------------- pre-T phases
+def _run_scaled(cl: ClosedLoop, settings: SimulationSettings, t_eval_pre) -> dict:
+    sysm, sch, g = cl.system, cl.system.schedule, cl.gains
+    T_end = sch.T + sch.t0
+    X0 = cl.scaled_from_physical(sch.t0, cl.initial_physical())
+    # aim 0.1 % past the requested distance: ell is integrated, so the reached remaining time
+    # tau(ell) carries the integrator's relative error and must not land just short of it
+    tau_stop = 0.999 * settings.closest
+    capped = False
+    if not float(sch.s_of_remaining(tau_stop)) <= S_CAP:
+        # the mu-clock needed exceeds S_CAP (exp schedule: s grows like exp(1/tau)); find the
+        # remaining time where s = S_CAP by bisection on the monotone s(tau)
+        lo, hi = tau_stop, sch.T
+        for _ in range(200):
+            mid = math.sqrt(lo * hi)
+            if float(sch.s_of_remaining(mid)) > S_CAP:
+                lo = mid
+            else:
+                hi = mid
+        tau_stop, capped = hi, True
+    s_stop = float(sch.s_of_remaining(tau_stop))
+    s_user = [float(sch.s_of_t(t)) for t in t_eval_pre]
+    # boundaries geometric in the remaining time (uniform in s for reciprocal mu) and uniform in t,
+    # mapped to s from the remaining time itself (no T - t cancellation)
+    tau_b = np.concatenate([np.geomspace(sch.T, tau_stop, settings.segments + 1),
+                            sch.T - np.linspace(0.0, sch.T, settings.segments + 1)[1:-1]])
+    tau_b = tau_b[(tau_b > tau_stop) & (tau_b < sch.T)]
+    bounds = _segments(0.0, s_stop, s_user + [float(x) for x in sch.s_of_remaining(tau_b)], settings.segments)
+    K = settings.points_per_segment
+    Xs = ca.SX.sym("X", cl.layout.n_scaled)
+    dS = ca.SX.sym("dS")
+    F = _cvodes("scaled_cvodes", dS * cl.scaled(Xs), Xs, dS, settings, np.linspace(0, 1, K + 1)[1:])
+    out_s, out_X, stats = [0.0], [X0], {}
+    failure = None
+    bar = _progress(len(bounds) - 1, settings.progress, "scaled")
+    X = X0
+    for a, b in zip(bounds[:-1], bounds[1:]):
+        try:
+            res = np.asarray(F(x0=X, p=b - a)["xf"])
+        except RuntimeError as exc:
+            failure = _readable(exc, f"in the mu-clock segment s in [{a:.6g}, {b:.6g}]")
+            break
+        _accumulate(stats, F.stats())
+        if not np.all(np.isfinite(res)):
+            failure = f"non-finite values in the mu-clock segment s in [{a:.6g}, {b:.6g}]"
+            break
+        out_s.extend(a + (b - a) * np.linspace(0, 1, K + 1)[1:])
+        out_X.extend(res.T)
+        X = res[:, -1]
+        if bar:
+            bar.update()
+    if bar:
+        bar.close()
+    Xarr = np.array(out_X)
+    conv = cl.physical_from_scaled.map(len(Xarr))
+    rem, varpi, v, y, qdot, tau, th = (np.asarray(a).T for a in conv(Xarr.T))
+    rem = rem.ravel()
+    t = T_end - rem
+    t[0] = sch.t0
+    s_arr = np.array(out_s)
+    for tu, su in zip(t_eval_pre, s_user):   # user times exactly on the grid
+        hit = np.nonzero(np.isclose(s_arr, su, rtol=0, atol=1e-12 * max(1.0, su)))[0]
+        if hit.size:
+            t[hit[0]] = tu
+    sl = cl.layout.scaled_slices()
+    N, n = cl.layout.N, cl.layout.n
+    inv = np.exp(-g.iota * Xarr[:, sl["ell"]])
+    ybar_err = (inv * (Xarr[:, sl["e_varpi"]] + Xarr[:, sl["e_s1"]])).reshape(-1, N, n)
+    e_r = Xarr[:, sl["e_varpi"].start:sl["e_v"].stop]
+    e_s = Xarr[:, sl["e_s1"].start:sl["e_s2"].stop]
+    if capped and failure is None:
+        stats["note"] = (f"mu-clock capped at s = {S_CAP:g} (T - t = {tau_stop:.3g}): this schedule's mu-clock "
+                         f"grows too fast to reach T - {settings.closest:g} in floating point")
+    return dict(t=t, remaining=rem, varpi=varpi, v=v, y=y, qdot=qdot, tau=tau, theta_hat=th,
+                ybar_error=ybar_err, scaled={"s": s_arr, "e_r_tilde": e_r, "e_s_tilde": e_s,
+                                             "ell": Xarr[:, sl["ell"]].ravel(), "X": Xarr},
+                stats=stats, failure=failure)
+
+
+def _physical_arrays(cl: ClosedLoop, t: np.ndarray, xs: np.ndarray) -> dict:
+    L = cl.layout
+    N, n, p = L.N, L.n, L.p
+    sl = L.physical_slices()
+    taus = np.asarray(cl.physical_tau.map(len(t))(t[None, :], xs.T)).T if len(t) else np.zeros((0, N * n))
+    q = xs[:, sl["q"]].reshape(-1, N, n)
+    return dict(varpi=xs[:, sl["varpi"]], v=xs[:, sl["v"]], y=xs[:, sl["q"]], qdot=xs[:, sl["qdot"]],
+                tau=taus, theta_hat=xs[:, sl["theta_hat"]],
+                ybar_error=q - cl.offsets[None] - cl.z_star[None, None, :])
+
+
+def _run_physical(cl: ClosedLoop, settings: SimulationSettings, t_eval_pre) -> dict:
+    sch = cl.system.schedule
+    T_end = sch.T + sch.t0
+    t_stop = T_end - settings.physical_stop
+    bounds = _segments(sch.t0, t_stop, t_eval_pre, settings.segments, geometric_in=T_end)
+    K = settings.points_per_segment
+    xs_sym = ca.SX.sym("x", cl.layout.n_physical)
+    par = ca.SX.sym("par", 2)  # segment start, length
+    sig = ca.SX.sym("sigma")
+    rhs = par[1] * cl.physical(par[0] + sig * par[1], xs_sym)
+    opts = {"abstol": settings.atol, "reltol": settings.rtol, "max_num_steps": settings.max_num_steps,
+            "linear_solver": settings.linear_solver, "newton_scheme": "direct"}
+    F = ca.integrator("physical_cvodes", "cvodes", {"x": xs_sym, "p": par, "t": sig, "ode": rhs}, 0.0,
+                      list(np.linspace(0, 1, K + 1)[1:]), opts)
+    x = cl.initial_physical()
+    out_t, out_x, stats, failure = [sch.t0], [x], {}, None
+    bar = _progress(len(bounds) - 1, settings.progress, "physical")
+    for a, b in zip(bounds[:-1], bounds[1:]):
+        try:
+            res = np.asarray(F(x0=x, p=[a, b - a])["xf"])
+        except RuntimeError as exc:
+            failure = _readable(exc, f"in physical time t in [{a:.9g}, {b:.9g}] (T - t = {T_end - a:.3g})")
+            break
+        _accumulate(stats, F.stats())
+        if not np.all(np.isfinite(res)):
+            failure = f"non-finite values in t in [{a:.9g}, {b:.9g}]"
+            break
+        ts = a + (b - a) * np.linspace(0, 1, K + 1)[1:]
+        ts[-1] = b
+        out_t.extend(ts)
+        out_x.extend(res.T)
+        x = res[:, -1]
+        if bar:
+            bar.update()
+    if bar:
+        bar.close()
+    t = np.array(out_t)
+    arrs = _physical_arrays(cl, t, np.array(out_x))
+    return dict(t=t, remaining=T_end - t, stats=stats, failure=failure, scaled={}, **arrs)
+
+
+def _rk4_functions(cl: ClosedLoop, chunk: int):
+    x = ca.SX.sym("x", cl.layout.n_physical)
+    t = ca.SX.sym("t")
+    h = ca.SX.sym("h")
+    f = cl.physical
+    k1 = f(t, x)
+    k2 = f(t + h / 2, x + h / 2 * k1)
+    k3 = f(t + h / 2, x + h / 2 * k2)
+    k4 = f(t + h, x + h * k3)
+    xt = ca.vertcat(x, t)
+    step = ca.Function("rk4_step", [xt, h], [ca.vertcat(x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4), t + h)],
+                       ["xt", "h"], ["xt_next"])
+    many = step.mapaccum("rk4_chunk", chunk)
+    return step, many
+
+
+def _run_rk4(cl: ClosedLoop, settings: SimulationSettings, t_eval_pre) -> dict:
+    sch = cl.system.schedule
+    T_end = sch.T + sch.t0
+    t_stop = T_end - settings.physical_stop
+    bounds = _segments(sch.t0, t_stop, t_eval_pre, settings.segments, geometric_in=T_end)
+    K = settings.points_per_segment
+    chunk = 1000
+    step, many = _rk4_functions(cl, chunk)
+    x = cl.initial_physical()
+    scale = max(1.0, float(np.max(np.abs(x))))
+    out_t, out_x, failure, nsteps = [sch.t0], [x], None, 0
+    grid = []
+    for a, b in zip(bounds[:-1], bounds[1:]):
+        pts = a + (b - a) * np.linspace(0, 1, K + 1)[1:]
+        pts[-1] = b
+        grid.extend(pts)
+    bar = _progress(len(grid), settings.progress, "rk4")
+    t_cur = sch.t0
+    for t_next in grid:
+        n_steps = max(1, int(math.ceil((t_next - t_cur) / settings.rk4_step - 1e-9)))
+        h = (t_next - t_cur) / n_steps
+        xt = np.concatenate([x, [t_cur]])
+        done = 0
+        while done < n_steps and failure is None:
+            if n_steps - done >= chunk:
+                xt = np.asarray(many(xt, h))[:, -1]
+                done += chunk
+            else:
+                xt = np.asarray(step(xt, h)).ravel()
+                done += 1
+            if not np.all(np.isfinite(xt)) or np.max(np.abs(xt[:-1])) > 1e8 * scale:
+                failure = (f"RK4 with h = {settings.rk4_step:g} became unstable near t = {xt[-1]:.6g} "
+                           f"(T - t = {T_end - xt[-1]:.3g}): the closed loop's fast modes grow like mu; "
+                           "use --method scaled")
+        nsteps += done
+        if failure:
+            break
+        x = xt[:-1]
+        t_cur = t_next
+        out_t.append(t_next)
+        out_x.append(x)
+        if bar:
+            bar.update()
+    if bar:
+        bar.close()
+    t = np.array(out_t)
+    arrs = _physical_arrays(cl, t, np.array(out_x))
+    return dict(t=t, remaining=T_end - t, stats={"nsteps": nsteps, "nfevals": 4 * nsteps, "njevals": 0},
+                failure=failure, scaled={}, **arrs)
+
+
+# --------------------------------------------------------------- after T
+def _run_free(cl: ClosedLoop, settings: SimulationSettings, t_last: float, y_last, qd_last,
+              t_eval_post) -> tuple[np.ndarray, np.ndarray, dict, str | None]:
+    sch = cl.system.schedule
+    T_end = sch.T + sch.t0
+    grid = np.unique(np.concatenate([np.linspace(T_end, settings.t_end, settings.post_points),
+                                     [t for t in t_eval_post if T_end <= t <= settings.t_end]]))
+    grid = grid[grid > t_last]
+    if not grid.size:
+        return np.zeros(0), np.zeros((0, 2 * cl.layout.N * cl.layout.n)), {}, None
+    x = ca.SX.sym("x", 2 * cl.layout.N * cl.layout.n)
+    opts = {"abstol": settings.atol, "reltol": settings.rtol, "max_num_steps": settings.max_num_steps}
+    F = ca.integrator("free_cvodes", "cvodes", {"x": x, "ode": cl.free(x)}, t_last, list(grid), opts)
+    try:
+        res = np.asarray(F(x0=np.concatenate([y_last, qd_last]))["xf"]).T
+    except RuntimeError as exc:
+        return np.zeros(0), np.zeros((0, x.numel())), {}, _readable(exc, "in the free motion after T")
+    st = {}
+    _accumulate(st, F.stats())
+    return grid, res, st, None
+
+
+# --------------------------------------------------------------- entry point
+def simulate(system: NetworkedSystem, settings: SimulationSettings = SimulationSettings(),
+             t_eval=None, gains: Gains | None = None) -> SimulationResult:
+    """Run the closed loop; raises ComputationError (with ``partial``) on integrator failure."""
+    if settings.method not in METHODS:
+        raise ValueError(f"method must be one of {METHODS}, got {settings.method!r}")
+    t_start = time.perf_counter()
+    cl = ClosedLoop(system, gains)
+    sch = system.schedule
+    T_end = sch.T + sch.t0
+    t_eval = sorted(set(float(t) for t in (t_eval or [])))
+    for t in t_eval:
+        if not sch.t0 <= t <= settings.t_end:
+            raise ValueError(f"t_eval time {t} outside [t0, t_end] = [{sch.t0}, {settings.t_end}]")
+    stop = settings.closest if settings.method == "scaled" else settings.physical_stop
+    pre_eval = [t for t in t_eval if t < T_end - stop]
+    runner = {"scaled": _run_scaled, "physical": _run_physical, "rk4": _run_rk4}[settings.method]
+    pre = runner(cl, settings, pre_eval)
+    N, n, p = cl.layout.N, cl.layout.n, cl.layout.p
+    K = len(pre["t"])
+    shape = lambda a, w: np.asarray(a).reshape(K, N, w)
+    t_last = float(pre["t"][-1])
+    closest = float(pre["remaining"][-1])
+    err_T = float(np.max(np.linalg.norm(pre["ybar_error"][-1], axis=1)))
+    parts = {k: shape(pre[k], n) for k in ("y", "varpi", "v", "qdot", "tau")}
+    parts["theta_hat"] = shape(pre["theta_hat"], p)
+    parts["ybar_error"] = np.asarray(pre["ybar_error"]).reshape(K, N, n)
+    stats = dict(pre["stats"])
+    failure = pre["failure"]
+    mask = np.ones(K, bool)
+    if failure is None:
+        tg, xs, st, failure = _run_free(cl, settings, t_last, parts["y"][-1].ravel(), parts["qdot"][-1].ravel(),
+                                        t_eval)
+        if tg.size:
+            M = len(tg)
+            y_post = xs[:, : N * n].reshape(M, N, n)
+            parts["y"] = np.concatenate([parts["y"], y_post])
+            parts["qdot"] = np.concatenate([parts["qdot"], xs[:, N * n:].reshape(M, N, n)])
+            for k in ("varpi", "v", "theta_hat"):
+                parts[k] = np.concatenate([parts[k], np.repeat(parts[k][-1:], M, axis=0)])
+            parts["tau"] = np.concatenate([parts["tau"], np.zeros((M, N, n))])
+            # after T: ybar - z* = (y - omega - varpi_frozen) + (varpi_frozen - z*); the first term from the
+            # free motion, the second from the last pre-T value (no cancellation against z*)
+            drift = y_post - parts["y"][K - 1][None]
+            parts["ybar_error"] = np.concatenate([parts["ybar_error"], parts["ybar_error"][K - 1][None] + drift])
+            mask = np.concatenate([mask, np.zeros(M, bool)])
+            pre_t = pre["t"]
+            pre["t"] = np.concatenate([pre_t, tg])
+            stats["post_T_nsteps"] = st.get("nsteps", 0)
+            stats["nsteps"] = stats.get("nsteps", 0) + st.get("nsteps", 0)
+    H = system.objective.hessians()
+    global_grad = np.linalg.norm(np.einsum("iab,kib->ka", H, parts["ybar_error"]), axis=1)
+    result = SimulationResult(
+        method=settings.method, t=np.asarray(pre["t"]), **parts, global_gradient=global_grad, z_star=cl.z_star, T=sch.T, t0=sch.t0,
+        t_end=settings.t_end, closest_to_T=closest, error_at_T=err_T, pre_T=mask, scaled=pre["scaled"],
+        stats=stats, wall_s=time.perf_counter() - t_start, failure=failure, settings=settings)
+    if failure:
+        raise ComputationError(failure, partial=result)
+    return result
+
+
+def write_outputs(result: SimulationResult, out: Path) -> None:
+    """trajectory.npz, summary.json and the paper's figures (CONTRACT.md)."""
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    extra = {}
+    if result.scaled.get("s") is not None:
+        extra = {"s": result.scaled["s"], "e_r_tilde": result.scaled["e_r_tilde"],
+                 "e_s_tilde": result.scaled["e_s_tilde"]}
+    np.savez_compressed(out / "trajectory.npz", t=result.t, y=result.y, varpi=result.varpi, v=result.v,
+                        qdot=result.qdot, tau=result.tau, theta_hat=result.theta_hat,
+                        ybar_error=result.ybar_error, global_gradient=result.global_gradient,
+                        z_star=result.z_star, pre_T=result.pre_T, **extra)
+    (out / "summary.json").write_text(json.dumps(result.summary(), indent=2, allow_nan=False) + "\n")
+    if len(result.t) > 1:
+        result.plot(out)
