@@ -155,12 +155,10 @@ class ClosedLoop:
         return ca.Function("physical_tau", [t, x], [ca.vertcat(*taus)], ["t", "x"], ["tau"])
 
     # -------------------------------------------------------- scaled
-    @cached_property
-    def scaled(self) -> ca.Function:
-        """F(X) -> dX/ds, autonomous in the mu-clock (see the module docstring)."""
+    def _scaled_rhs(self, X, q_given=None):
+        """dX/ds; with ``q_given`` the positions are an independent input (falsifier)."""
         L, g = self.layout, self.gains
         N, n, p = L.N, L.n, L.p
-        X = ca.SX.sym("X", L.n_scaled)
         sl = L.scaled_slices()
         ev, eV, e1, e2, th = (X[sl[k]] for k in ("e_varpi", "e_v", "e_s1", "e_s2", "theta_hat"))
         ell, m = X[sl["ell"]], X[sl["m"]]
@@ -180,7 +178,10 @@ class ClosedLoop:
             d_eV.append(g.iota * gg * (eVi - m) + g.c * LX[i])
             d_e1.append(g.iota * gg * e1i + e2i - k1 * e1i - D)
             qd_hat = e2i - k1 * e1i
-            qi = ca.DM(self.z_star + self.offsets[i]) + inv_mu_iota * Xri
+            if q_given is None:
+                qi = ca.DM(self.z_star + self.offsets[i]) + inv_mu_iota * Xri
+            else:
+                qi = _agent(q_given, i, n)
             qdi = ca.exp((1 - g.iota) * ell) * qd_hat
             zh1 = ((g.iota - 1) * gg + k1) * qd_hat + g.iota * k1 * gg * e1i
             zh2 = k1 * e1i
@@ -193,8 +194,25 @@ class ClosedLoop:
             d_th.append(2 * ca.mtimes(Om_hat.T, e2i) - sg * thi)
         d_ell = gg
         d_m = (g.iota * gg + 1) * (mean_eV - m)
-        rhs = ca.vertcat(*(d_ev + d_eV + d_e1 + d_e2 + d_th), d_ell, d_m)
-        return ca.Function("scaled_rhs", [X], [rhs], ["X"], ["dXds"])
+        return ca.vertcat(*(d_ev + d_eV + d_e1 + d_e2 + d_th), d_ell, d_m)
+
+    @cached_property
+    def scaled(self) -> ca.Function:
+        """F(X) -> dX/ds, autonomous in the mu-clock (see the module docstring)."""
+        X = ca.SX.sym("X", self.layout.n_scaled)
+        return ca.Function("scaled_rhs", [X], [self._scaled_rhs(X)], ["X"], ["dXds"])
+
+    @cached_property
+    def scaled_free_q(self) -> ca.Function:
+        """F(X, q) -> (dX/ds, dq/ds) with the positions q as an independent input;
+        dq/ds = qdot / mu = mu^-iota (e~_s2 - k1 e~_s1)."""
+        L, g = self.layout, self.gains
+        X = ca.SX.sym("X", L.n_scaled)
+        q = ca.SX.sym("q", L.N * L.n)
+        sl = L.scaled_slices()
+        k1 = ca.DM(np.repeat(g.k1, L.n))
+        dq = ca.exp(-g.iota * X[sl["ell"]]) * (X[sl["e_s2"]] - k1 * X[sl["e_s1"]])
+        return ca.Function("scaled_rhs_q", [X, q], [self._scaled_rhs(X, q), dq], ["X", "q"], ["dXds", "dqds"])
 
     # ------------------------------------------------- coordinate maps
     def scaled_from_physical(self, t: float, x: np.ndarray) -> np.ndarray:

@@ -162,11 +162,18 @@ def _progress(total: int, enabled: bool, desc: str):
     return tqdm(total=total, desc=desc, unit="seg", delay=2.0, file=sys.stderr, leave=False)
 
 
-def _cvodes(name: str, rhs_expr, x, p, settings: SimulationSettings, grid: np.ndarray) -> ca.Function:
-    opts = {"abstol": settings.atol, "reltol": settings.rtol, "max_num_steps": settings.max_num_steps,
-            "linear_solver": settings.linear_solver, "newton_scheme": "direct"}
+def _cvodes_options(settings: SimulationSettings) -> dict:
+    return {"abstol": settings.atol, "reltol": settings.rtol, "max_num_steps": settings.max_num_steps,
+            "linear_solver": settings.linear_solver, "newton_scheme": "direct",
+            "disable_internal_warnings": True}
+
+
+def _cvodes(name: str, rhs_expr, x, p, settings: SimulationSettings, grid: np.ndarray, t=None) -> ca.Function:
+    """CVODES (BDF, Newton, AD Jacobian) on a normalised segment [0, 1] with outputs at ``grid``."""
     dae = {"x": x, "p": p, "ode": rhs_expr}
-    return ca.integrator(name, "cvodes", dae, 0.0, list(grid), opts)
+    if t is not None:
+        dae["t"] = t
+    return ca.integrator(name, "cvodes", dae, 0.0, list(grid), _cvodes_options(settings))
 
 
 def _accumulate(stats: dict, new: dict) -> None:
@@ -295,10 +302,7 @@ def _run_physical(cl: ClosedLoop, settings: SimulationSettings, t_eval_pre) -> d
     par = ca.SX.sym("par", 2)  # segment start, length
     sig = ca.SX.sym("sigma")
     rhs = par[1] * cl.physical(par[0] + sig * par[1], xs_sym)
-    opts = {"abstol": settings.atol, "reltol": settings.rtol, "max_num_steps": settings.max_num_steps,
-            "linear_solver": settings.linear_solver, "newton_scheme": "direct"}
-    F = ca.integrator("physical_cvodes", "cvodes", {"x": xs_sym, "p": par, "t": sig, "ode": rhs}, 0.0,
-                      list(np.linspace(0, 1, K + 1)[1:]), opts)
+    F = _cvodes("physical_cvodes", rhs, xs_sym, par, settings, np.linspace(0, 1, K + 1)[1:], t=sig)
     x = cl.initial_physical()
     out_t, out_x, stats, failure = [sch.t0], [x], {}, None
     bar = _progress(len(bounds) - 1, settings.progress, "physical")
@@ -404,7 +408,8 @@ def _run_free(cl: ClosedLoop, settings: SimulationSettings, t_last: float, y_las
     if not grid.size:
         return np.zeros(0), np.zeros((0, 2 * cl.layout.N * cl.layout.n)), {}, None
     x = ca.SX.sym("x", 2 * cl.layout.N * cl.layout.n)
-    opts = {"abstol": settings.atol, "reltol": settings.rtol, "max_num_steps": settings.max_num_steps}
+    opts = {"abstol": settings.atol, "reltol": settings.rtol, "max_num_steps": settings.max_num_steps,
+            "disable_internal_warnings": True}
     F = ca.integrator("free_cvodes", "cvodes", {"x": x, "ode": cl.free(x)}, t_last, list(grid), opts)
     try:
         res = np.asarray(F(x0=np.concatenate([y_last, qd_last]))["xf"]).T

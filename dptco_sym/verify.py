@@ -136,13 +136,17 @@ def verify_gains(pc: ProblemConstants, g: Gains) -> Verification:
     c_min = 4 * g.iota * bt * (1 + pc.delta_bar)
     conds["DC2"] = _cond(c_star > 0, c_min, g.c, c_star=c_star,
                          rule="c = 2 delta_bar c* + 4 iota b~ (1 + delta_bar) with c* > 0, i.e. c > 4 iota b~ (1 + delta_bar)")
+    k_tilde1 = 2 * k1_star.min() - cs
+    k_tilde2 = 2 * float(np.min(k2_star / pc.k_m_bar))
+    k_tilde = min(k_tilde1, k_tilde2, float(g.sigma.min()))
     if c_star <= 0:
         why = f"c* = {c_star:.6g} <= 0 (DC2 fails), so the bounds involving c_Delta c_s / c* are undefined"
         conds["DC3"] = {"holds": False, "required": None, "actual": _num(g.sigma.min()), "ratio": None,
                         "reason": why}
         conds["DC4"] = {"holds": False, "required": None, "actual": None, "ratio": None, "reason": why,
                         "k1_star": [float(x) for x in k1_star], "k2_star": [float(x) for x in k2_star]}
-        conds["small_gain"] = {"holds": False, "l1": None, "l2": None, "k_tilde": None,
+        conds["small_gain"] = {"holds": False, "l1": _num(cD / k_tilde) if k_tilde > 0 else None, "l2": None,
+                               "k_tilde": k_tilde, "k_tilde_1": k_tilde1, "k_tilde_2": k_tilde2,
                                "l1_l2": None, "reason": why}
         return Verification(constants, conds, False)
     Q = cD * cs / (c_star * dl)
@@ -167,16 +171,13 @@ def verify_gains(pc: ProblemConstants, g: Gains) -> Verification:
         "k2_star": [float(x) for x in k2_star], "k2_star_bound": [float(x) for x in k2_bound],
     })
     conds["DC4"] = dc4
-    k_tilde1 = 2 * k1_star.min() - cs
-    k_tilde2 = 2 * float(np.min(k2_star / pc.k_m_bar))
-    k_tilde = min(k_tilde1, k_tilde2, float(g.sigma.min()))
     l2 = cs / (c_star * dl)
     if k_tilde > 0:
         l1 = cD / k_tilde
         l12 = l1 * l2
         O_s = min(c_star, k_tilde) > 0
         sg = {"holds": bool(l12 < 1 and O_s), "l1": l1, "l2": l2, "k_tilde": k_tilde,
-              "k_tilde_1": k_tilde1, "k_tilde_2": k_tilde2, "l1_l2": l12,
+              "k_tilde_1": float(k_tilde1), "k_tilde_2": k_tilde2, "l1_l2": l12,
               "eq_k": {"holds": bool(l12 < 1), "required": 1.0, "actual": l12},
               "eq_O_s": {"holds": bool(O_s), "sup_ratio": 2.0 / min(c_star, k_tilde)}}
     else:

@@ -1,0 +1,295 @@
+"""The Lyapunov functions of Lemma 3 and their checks (eq:V, eq:U, eq:W, eq:dot_U, eq:dot_W).
+
+* ``V1 = delta/2 (xi'xi + psi' L~_r^-1 psi)``, ``V2 = (xi + psi)'(xi + psi)`` (eq:V) with
+  ``xi = R' e~_varpi``, ``psi = R' e~_v``, ``R = [r1, r2] kron I_n`` orthogonal;
+* ``U = delta/2 e~_r' Lambda_r1 e~_r + 1/2 e~_r' Lambda_r2 e~_r`` (eq:U) with
+  ``Lambda_r1 = diag(I, R L~_r^-1 R')`` and ``Lambda_r2 = [I I]'[I I]``;
+* ``W = e~_s'' Lambda_s e~_s'`` with ``Lambda_s = diag(I, M(q), I)`` (eq:W).
+
+``R L~_r^-1 R' = 1 1'/N kron I_n + L^+ kron I_n`` (the pseudo-inverse of the Laplacian),
+which keeps the CasADi versions free of the dense orthonormal basis.
+
+Derivatives along the closed loop are directional derivatives by AD
+(``jtimes``) of these functions along the mu-clock vector field; an inequality in t,
+``dU/dt <= mu (...)``, is the inequality ``dU/ds <= (...)`` in s.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import cached_property
+
+import casadi as ca
+import numpy as np
+import sympy as sp
+
+from .closed_loop import ClosedLoop
+
+
+# ------------------------------------------------------------------ SymPy
+@dataclass(frozen=True)
+class SymbolicLyapunov:
+    """V1, V2, U of (eq:V), (eq:U) for one graph as SymPy expressions, and U - V."""
+
+    e_varpi: tuple
+    e_v: tuple
+    V1: sp.Expr
+    V2: sp.Expr
+    U: sp.Expr
+    U_minus_V: sp.Expr
+
+
+def symbolic_lyapunov(laplacian: np.ndarray, n: int, delta) -> SymbolicLyapunov:
+    """Build V(xi, psi) with an exact orthonormal R (Gram-Schmidt) and U(e~_r), and simplify U - V."""
+    N = laplacian.shape[0]
+    Lq = sp.Matrix(N, N, lambda i, j: sp.nsimplify(laplacian[i, j], rational=True))
+    delta = sp.nsimplify(delta, rational=True)
+    ew = sp.symbols(f"ew0:{N * n}", real=True)
+    evs = sp.symbols(f"ev0:{N * n}", real=True)
+    e_w, e_v = sp.Matrix(ew), sp.Matrix(evs)
+    ones = sp.ones(N, 1)
+    # r1 = 1/sqrt(N); r2 an orthonormal basis of the complement (exact Gram-Schmidt)
+    basis = [ones] + [sp.eye(N)[:, k] for k in range(N - 1)]
+    ortho = sp.GramSchmidt(basis, orthonormal=True)
+    r = sp.Matrix.hstack(*ortho)
+    r2 = r[:, 1:]
+    Rb = sp.kronecker_product(r, sp.eye(n))
+    Lr = r2.T * Lq * r2
+    Lt = sp.diag(sp.eye(n), sp.kronecker_product(Lr, sp.eye(n)))
+    xi, psi = Rb.T * e_w, Rb.T * e_v
+    V1 = delta / 2 * ((xi.T * xi)[0] + (psi.T * Lt.inv() * psi)[0])
+    V2 = ((xi + psi).T * (xi + psi))[0]
+    Lam1 = sp.diag(sp.eye(N * n), Rb * Lt.inv() * Rb.T)
+    I2 = sp.Matrix.hstack(sp.eye(N * n), sp.eye(N * n))
+    Lam2 = I2.T * I2
+    er = sp.Matrix.vstack(e_w, e_v)
+    U = delta / 2 * (er.T * Lam1 * er)[0] + sp.Rational(1, 2) * (er.T * Lam2 * er)[0]
+    diff = sp.simplify(sp.expand(U - V1 - V2))
+    return SymbolicLyapunov(tuple(ew), tuple(evs), V1, V2, U, diff)
+
+
+# ------------------------------------------------------------------ numeric
+def pinv_block(laplacian: np.ndarray, n: int) -> np.ndarray:
+    """R L~_r^-1 R' = 1 1'/N kron I_n + L^+ kron I_n."""
+    N = laplacian.shape[0]
+    return np.kron(np.ones((N, N)) / N + np.linalg.pinv(laplacian), np.eye(n))
+
+
+def U_matrix(laplacian: np.ndarray, n: int, delta: float, coeff_r2: float = 0.5) -> np.ndarray:
+    """The quadratic form of U (eq:U; ``coeff_r2 = 1`` gives V of eq:V)."""
+    Nn = laplacian.shape[0] * n
+    Lam1 = np.block([[np.eye(Nn), np.zeros((Nn, Nn))], [np.zeros((Nn, Nn)), pinv_block(laplacian, n)]])
+    I2 = np.hstack([np.eye(Nn), np.eye(Nn)])
+    return delta / 2 * Lam1 + coeff_r2 * I2.T @ I2
+
+
+def reachable_basis(N: int, n: int) -> np.ndarray:
+    """Orthonormal basis of {e~_r : sum_i e~_v^i = 0} (psi_1 = 0, Proposition 1)."""
+    Nn = N * n
+    C = np.hstack([np.zeros((n, Nn)), np.kron(np.ones((1, N)), np.eye(n))])
+    _, s, vt = np.linalg.svd(C)
+    return vt[n:].T
+
+
+@dataclass(frozen=True)
+class LyapunovConstants:
+    """The constants of (eq:con1), (eq:con2) for a gain vector (from the verifier)."""
+
+    c_star: float
+    c_Delta: float
+    c_s: float
+    k_tilde: float
+    delta: float
+    delta_bar: float
+    delta_low: float
+    eps_bar: float
+    eps_low: float
+    sigma_max: float
+    theta_norm2: float   # ||theta||^2 over all agents
+
+
+class LyapunovFunctions:
+    """U, W and their mu-clock derivatives as CasADi functions for one closed loop."""
+
+    def __init__(self, cl: ClosedLoop, const: LyapunovConstants):
+        self.cl, self.const = cl, const
+        self.L = cl.system.graph.laplacian
+        lay = cl.layout
+        self.N, self.n, self.p = lay.N, lay.n, lay.p
+        self.sl = lay.scaled_slices()
+
+    @cached_property
+    def _syms(self):
+        lay = self.cl.layout
+        return ca.SX.sym("X", lay.n_scaled), ca.SX.sym("q", self.N * self.n)
+
+    def _U_expr(self, X, coeff_r2: float = 0.5):
+        P = ca.DM(U_matrix(self.L, self.n, self.const.delta, coeff_r2))
+        er = ca.vertcat(X[self.sl["e_varpi"]], X[self.sl["e_v"]])
+        return ca.bilin(P, er, er)
+
+    def _W_expr(self, X, q, theta_coeff: float = 1.0):
+        cl = self.cl
+        th_true = ca.DM(cl.system.theta.ravel())
+        tt = th_true - X[self.sl["theta_hat"]]
+        e1, e2 = X[self.sl["e_s1"]], X[self.sl["e_s2"]]
+        w = ca.sumsqr(e1) + theta_coeff * ca.sumsqr(tt)
+        for i in range(self.N):
+            qi = q[i * self.n:(i + 1) * self.n]
+            e2i = e2[i * self.n:(i + 1) * self.n]
+            Mi = cl._M(qi, ca.DM(cl.system.theta[i]))
+            w += ca.bilin(Mi, e2i, e2i)
+        return w
+
+    @cached_property
+    def functions(self) -> ca.Function:
+        """(X, q) -> U, W, dU/ds, dW/ds, rhs_U, rhs_W, V, W_half and their derivatives.
+
+        ``rhs_U = -c* U + c_Delta W`` (eq:dot_U), ``rhs_W = -k~ W + sigma_max ||theta||^2 + (c_s/delta_low) U``
+        (eq:dot_W), all divided by mu (mu-clock). ``V`` is U with coefficient 1 on Lambda_r2 (eq:V);
+        ``W_half`` has 1/2 on ||theta~||^2 (the weight under which the adaptation terms cancel).
+        """
+        X, q = self._syms
+        c = self.const
+        F, dq = self.cl.scaled_free_q(X, q)
+        U = self._U_expr(X)
+        V = self._U_expr(X, 1.0)
+        W = self._W_expr(X, q)
+        Wh = self._W_expr(X, q, 0.5)
+        dd = lambda f: ca.jtimes(f, X, F) + ca.jtimes(f, q, dq)
+        dU, dV, dW, dWh = dd(U), dd(V), dd(W), dd(Wh)
+        rhs_U = -c.c_star * U + c.c_Delta * W
+        rhs_W = -c.k_tilde * W + c.sigma_max * c.theta_norm2 + c.c_s / c.delta_low * U
+        # with 1/2 on ||theta~||^2 the adaptation cross terms cancel and Young's inequality on
+        # sigma theta~' theta_hat gives -sigma W_half + sigma ||theta||^2 / 2
+        rhs_Wh = -c.k_tilde * Wh + c.sigma_max * c.theta_norm2 / 2 + c.c_s / c.delta_low * U
+        outs = [U, W, dU, dW, rhs_U, rhs_W, V, dV, Wh, dWh, rhs_Wh]
+        names = ["U", "W", "dU", "dW", "rhs_U", "rhs_W", "V", "dV", "W_half", "dW_half", "rhs_W_half"]
+        return ca.Function("lyapunov", [X, q], outs, ["X", "q"], names)
+
+    def q_of(self, X: np.ndarray) -> np.ndarray:
+        """Positions consistent with a scaled state."""
+        ell = X[self.sl["ell"]][0]
+        Xr = X[self.sl["e_varpi"]] + X[self.sl["e_s1"]]
+        base = (self.cl.z_star[None, :] + self.cl.offsets).ravel()
+        return base + np.exp(-self.cl.gains.iota * ell) * Xr
+
+    def along(self, Xs: np.ndarray) -> dict:
+        """U, W, derivatives and slacks along scaled states (rows of Xs)."""
+        f = self.functions.map(len(Xs))
+        qs = np.array([self.q_of(x) for x in Xs])
+        out = f(Xs.T, qs.T)
+        vals = {k: np.asarray(o).ravel() for k, o in zip(self.functions.name_out(), out)}
+        vals["slack_U"] = vals["rhs_U"] - vals["dU"]
+        vals["slack_W"] = vals["rhs_W"] - vals["dW"]
+        return vals
+
+
+# ------------------------------------------------------------------ falsifier
+@dataclass(frozen=True)
+class FalsifierResult:
+    """Worst case of ``d - rhs`` found over the tried states (positive: a violation)."""
+
+    claim: str
+    worst_violation: float          #: max of d - rhs over everything tried
+    worst_relative: float           #: the same divided by 1 + ||error state||^2
+    holds: bool
+    witness: dict | None
+    n_samples: int
+    n_starts: int
+    ipopt_statuses: tuple
+
+
+def falsify(lf: LyapunovFunctions, claim: str, *, radius: float = 10.0, theta_radius: float = 10.0,
+            ell_range: tuple[float, float] | None = None, samples: int = 4000, starts: int = 8,
+            seed: int = 0, derivative: str | None = None, rhs: str | None = None) -> FalsifierResult:
+    """Maximise the violation of (eq:dot_U) (``claim='dot_U'``) or (eq:dot_W) (``'dot_W'``)
+    over bounded states inside the reachable set (sum_i e~_v^i = 0, m = 0): random sampling,
+    then multi-start Ipopt on the relative violation ``(d - rhs)/(1 + ||z||^2)`` from the best
+    samples and random points. ``derivative``/``rhs`` select other outputs of
+    :attr:`LyapunovFunctions.functions` (e.g. ``dW_half``)."""
+    d_name = derivative or {"dot_U": "dU", "dot_W": "dW"}[claim]
+    r_name = rhs or {"dot_U": "rhs_U", "dot_W": "rhs_W"}[claim]
+    cl, sl = lf.cl, lf.sl
+    lay = cl.layout
+    N, n, p = lay.N, lay.n, lay.p
+    rng = np.random.default_rng(seed)
+    sch = cl.system.schedule
+    lo_ell = float(np.log(sch.b)) if ell_range is None else ell_range[0]
+    hi_ell = lo_ell + 30.0 if ell_range is None else ell_range[1]
+    box_q = cl.system.model.coordinate_box() or [(-np.pi, np.pi)] * n
+    theta = cl.system.theta.ravel()
+    # decision vector z = [e_varpi, e_v (first N-1 agents), e_s1, e_s2, theta_tilde, ell, q]
+    Nn = N * n
+    nz = Nn + (N - 1) * n + 2 * Nn + N * p + 1 + Nn
+
+    def unpack(z):
+        ev = z[:Nn]
+        eV_head = z[Nn:Nn + (N - 1) * n]
+        k = Nn + (N - 1) * n
+        e1, e2 = z[k:k + Nn], z[k + Nn:k + 2 * Nn]
+        tt = z[k + 2 * Nn:k + 2 * Nn + N * p]
+        ell = z[k + 2 * Nn + N * p]
+        q = z[k + 2 * Nn + N * p + 1:]
+        return ev, eV_head, e1, e2, tt, ell, q
+
+    def to_state(z, lib):
+        ev, eV_head, e1, e2, tt, ell, q = unpack(z)
+        tail = -sum(eV_head[i * n:(i + 1) * n] for i in range(N - 1))
+        eV = lib.vertcat(eV_head, tail) if lib is ca else np.concatenate([eV_head, tail])
+        th_hat = theta - tt
+        zeros = lib.DM.zeros(n) if lib is ca else np.zeros(n)
+        cat = lib.vertcat if lib is ca else (lambda *a: np.concatenate([np.atleast_1d(x) for x in a]))
+        X = cat(ev, eV, e1, e2, th_hat, ell, zeros)
+        err2 = (lib.sumsqr if lib is ca else (lambda v: float(np.dot(v, v))))(cat(ev, eV, e1, e2, tt))
+        return X, q, err2
+
+    z = ca.SX.sym("z", nz)
+    Xz, qz, err2 = to_state(z, ca)
+    out = lf.functions(Xz, qz)
+    names = lf.functions.name_out()
+    d_expr, r_expr = out[names.index(d_name)], out[names.index(r_name)]
+    viol = d_expr - r_expr
+    rel = viol / (1 + err2)
+    f_rel = ca.Function("rel", [z], [rel, viol])
+    lb = np.concatenate([-radius * np.ones(Nn + (N - 1) * n + 2 * Nn), -theta_radius * np.ones(N * p), [lo_ell],
+                         np.tile([b[0] for b in box_q], N)])
+    ub = np.concatenate([radius * np.ones(Nn + (N - 1) * n + 2 * Nn), theta_radius * np.ones(N * p), [hi_ell],
+                         np.tile([b[1] for b in box_q], N)])
+    # random sampling (directions with random magnitudes inside the box)
+    Z = rng.uniform(lb, ub, size=(samples, nz))
+    scale = 10 ** rng.uniform(-3, 0, size=(samples, 1))
+    err_cols = slice(0, Nn + (N - 1) * n + 2 * Nn + N * p)
+    Z[:, err_cols] *= scale
+    fm = f_rel.map(samples)
+    rel_s, viol_s = (np.asarray(a).ravel() for a in fm(Z.T))
+    best_idx = list(np.argsort(-rel_s)[: max(1, starts // 2)])
+    x0s = [Z[i] for i in best_idx] + [rng.uniform(lb, ub) for _ in range(starts - len(best_idx))]
+    solver = ca.nlpsol("falsify", "ipopt", {"x": z, "f": -rel},
+                       {"ipopt.print_level": 0, "ipopt.sb": "yes", "print_time": False, "ipopt.max_iter": 300,
+                        "ipopt.tol": 1e-10})
+    statuses = []
+    cand_z, cand_rel, cand_viol = [Z[int(np.argmax(rel_s))]], [float(rel_s.max())], [float(viol_s[np.argmax(rel_s)])]
+    for x0 in x0s:
+        try:
+            sol = solver(x0=x0, lbx=lb, ubx=ub)
+            statuses.append(solver.stats()["return_status"])
+            zs = np.clip(np.asarray(sol["x"]).ravel(), lb, ub)
+            r, v = (float(a) for a in f_rel(zs))
+            cand_z.append(zs)
+            cand_rel.append(r)
+            cand_viol.append(v)
+        except RuntimeError as exc:  # a failed start is recorded, the search goes on
+            statuses.append(f"error: {str(exc).splitlines()[-1][:80]}")
+    k = int(np.argmax(cand_rel))
+    worst_rel, worst_viol, zw = cand_rel[k], cand_viol[k], cand_z[k]
+    holds = worst_viol <= 1e-9 * (1 + float(np.max(np.abs(cand_viol))))
+    witness = None
+    if not holds:
+        X, q, _ = to_state(zw, np)
+        ev, eV_head, e1, e2, tt, ell, qv = unpack(zw)
+        eV = X[sl["e_v"]]
+        witness = {"e_r": [float(x) for x in np.concatenate([ev, eV])],
+                   "e_s": [float(x) for x in np.concatenate([e1, e2])],
+                   "theta_tilde": [float(x) for x in tt], "q": [float(x) for x in qv],
+                   "ell": float(ell), "mu": float(np.exp(ell)) if ell < 700 else None}
+    return FalsifierResult(claim, worst_viol, worst_rel, bool(holds), witness, samples, starts, tuple(statuses))
