@@ -114,7 +114,8 @@ def cmd_simulate(args) -> int:
     t_eval = _parse_t_eval(args.t_eval)
     settings = SimulationSettings.from_scenario(system.scenario, method=args.method,
                                                 physical_stop=args.stop_distance, progress=not args.quiet,
-                                                rk4_step=args.h, max_num_steps=args.max_steps)
+                                                rk4_step=args.h, max_num_steps=args.max_steps,
+                                                jit=args.jit or None, linear_solver=args.linear_solver)
     out = Path(args.out)
     try:
         result = simulate(system, settings, t_eval=t_eval)
@@ -148,6 +149,24 @@ def cmd_reproduce(args) -> int:
     from .reproduce import reproduce
 
     return reproduce(Path(args.out), progress=not args.quiet)
+
+
+def cmd_batch(args) -> int:
+    from .batch import make_runs, run_batch
+    from .scenario import load_scenario
+
+    sc = load_scenario(args.scenario)       # validate once up front (exit 2 on a bad file)
+    if args.runs < 1:
+        raise ScenarioError("<command line>", "--runs", "a positive number of runs", args.runs)
+    runs = make_runs(sc.raw, args.runs, vary=args.vary, seed=args.seed, spread=args.spread, method=args.method)
+    res = run_batch(runs, workers=args.workers, out=args.out, progress=not args.quiet)
+    walls = [d["wall_s"] for d in res.results if d.get("wall_s")]
+    print(f"{res.n_ok} of {len(res.results)} runs succeeded ({res.n_failed} failed) in {res.wall_s:.1f} s "
+          f"({sum(walls):.1f} s of run time); results in {Path(args.out) / 'results.jsonl'}")
+    for d in res.results:
+        if not d["ok"]:
+            print(f"  run {d['index']} ({d['label']}): {d['error']}", file=sys.stderr)
+    return 0 if res.n_failed == 0 else 1
 
 
 def cmd_certify(args) -> int:
@@ -201,6 +220,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="physical/rk4: stop this far before T (default 1e-3)")
     s.add_argument("--h", type=float, default=1e-5, help="rk4 step (default 1e-5)")
     s.add_argument("--max-steps", type=int, help="CVODES steps allowed per segment (default 200000)")
+    s.add_argument("--jit", action="store_true",
+                   help="compile the vector field and its Jacobian to C (cached by expression hash)")
+    s.add_argument("--linear-solver", help="CasADi linear solver for CVODES' Newton systems (default qr)")
     s.add_argument("--quiet", action="store_true", help="no progress bar")
     s.set_defaults(func=cmd_simulate)
 
@@ -208,6 +230,18 @@ def build_parser() -> argparse.ArgumentParser:
     rp.add_argument("--out", default="out/reproduce")
     rp.add_argument("--quiet", action="store_true")
     rp.set_defaults(func=cmd_reproduce)
+
+    b = sub.add_parser("batch", help="many runs of one scenario in parallel (local processes)")
+    b.add_argument("scenario")
+    b.add_argument("--out", required=True)
+    b.add_argument("--runs", type=int, default=10)
+    b.add_argument("--vary", choices=["initial", "theta", "gains", "none"], default="initial")
+    b.add_argument("--spread", type=float, default=1.0)
+    b.add_argument("--seed", type=int, default=0)
+    b.add_argument("--workers", type=int, help="processes (default: all cores)")
+    b.add_argument("--method", choices=["scaled", "physical", "rk4"], default="scaled")
+    b.add_argument("--quiet", action="store_true")
+    b.set_defaults(func=cmd_batch)
 
     c = sub.add_parser("certify", help="check the paper's claims on the scenario")
     c.add_argument("scenario")

@@ -58,7 +58,9 @@ class SimulationSettings:
     points_per_segment: int = 20    #: output points per segment
     post_points: int = 100          #: output points after T
     max_num_steps: int = 200000     #: CVODES steps allowed per segment
-    linear_solver: str = "csparse"  #: CasADi linear solver for the Newton systems
+    linear_solver: str = "qr"       #: CasADi sparse linear solver for the Newton systems (qr scales
+                                    #: linearly in N here; csparse quadratically, see docs/benchmarks.md)
+    newton_scheme: str = "direct"   #: direct (sparse LU) | gmres | bcgstab | tfqmr (matrix-free, AD products)
     progress: bool = False          #: tqdm progress bar on stderr (shown after 2 s)
     jit: bool = False               #: compile the vector field to C (cached by expression hash)
 
@@ -135,7 +137,7 @@ class SimulationResult:
 
 
 # --------------------------------------------------------------- helpers
-def _readable(exc: Exception, where: str) -> str:
+def _readable(exc: Exception, where: str, method: str = "physical") -> str:
     text = str(exc)
     hints = {
         "CV_TOO_MUCH_WORK": "the integrator took max_num_steps steps without reaching the next output time: "
@@ -149,6 +151,10 @@ def _readable(exc: Exception, where: str) -> str:
     }
     for flag, hint in hints.items():
         if flag in text:
+            if method == "scaled":  # already the robust formulation: point at what else to change
+                hint = hint.replace(", or use --method scaled", "").replace(" or use --method scaled", "")
+                hint = hint.replace("stop further from T", "check that the gains converge (dptco certify "
+                                    "reports the frontier) or loosen rtol/atol")
             return f"{flag} {where}: {hint}"
     first = text.strip().splitlines()[-1] if text.strip() else type(exc).__name__
     return f"integrator failure {where}: {first}"
@@ -163,16 +169,24 @@ def _progress(total: int, enabled: bool, desc: str):
 
 
 def _cvodes_options(settings: SimulationSettings) -> dict:
-    return {"abstol": settings.atol, "reltol": settings.rtol, "max_num_steps": settings.max_num_steps,
-            "linear_solver": settings.linear_solver, "newton_scheme": "direct",
-            "disable_internal_warnings": True}
+    opts = {"abstol": settings.atol, "reltol": settings.rtol, "max_num_steps": settings.max_num_steps,
+            "newton_scheme": settings.newton_scheme, "disable_internal_warnings": True}
+    if settings.newton_scheme == "direct":
+        opts["linear_solver"] = settings.linear_solver
+    return opts
 
 
 def _cvodes(name: str, rhs_expr, x, p, settings: SimulationSettings, grid: np.ndarray, t=None) -> ca.Function:
-    """CVODES (BDF, Newton, AD Jacobian) on a normalised segment [0, 1] with outputs at ``grid``."""
-    dae = {"x": x, "p": p, "ode": rhs_expr}
-    if t is not None:
-        dae["t"] = t
+    """CVODES (BDF, Newton, AD Jacobian) on a normalised segment [0, 1] with outputs at ``grid``;
+    with ``settings.jit`` the vector field and its Jacobian are compiled C (cached by hash)."""
+    if settings.jit:
+        from .jit import compiled, dae_function
+
+        dae = compiled(dae_function(name + "_dae", x, p, rhs_expr, t))
+    else:
+        dae = {"x": x, "p": p, "ode": rhs_expr}
+        if t is not None:
+            dae["t"] = t
     return ca.integrator(name, "cvodes", dae, 0.0, list(grid), _cvodes_options(settings))
 
 
@@ -242,7 +256,9 @@ def _run_scaled(cl: ClosedLoop, settings: SimulationSettings, t_eval_pre) -> dic
         try:
             res = np.asarray(F(x0=X, p=b - a)["xf"])
         except RuntimeError as exc:
-            failure = _readable(exc, f"in the mu-clock segment s in [{a:.6g}, {b:.6g}]")
+            failure = _readable(exc, f"in the mu-clock segment s in [{a:.6g}, {b:.6g}] "
+                                     f"(T - t = {float(sch.tau_from_ell(X[cl.layout.scaled_slices()['ell']][0])):.3g})",
+                                "scaled")
             break
         _accumulate(stats, F.stats())
         if not np.all(np.isfinite(res)):
@@ -354,6 +370,10 @@ def _run_rk4(cl: ClosedLoop, settings: SimulationSettings, t_eval_pre) -> dict:
     K = settings.points_per_segment
     chunk = 1000
     step, many = _rk4_functions(cl, chunk)
+    if settings.jit:
+        from .jit import compiled
+
+        step, many = compiled(step, with_jacobian=False), compiled(many, with_jacobian=False)
     x = cl.initial_physical()
     scale = max(1.0, float(np.max(np.abs(x))))
     out_t, out_x, failure, nsteps = [sch.t0], [x], None, 0

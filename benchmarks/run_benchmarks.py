@@ -1,0 +1,399 @@
+"""Benchmarks of issue 6, run by hand: ``python benchmarks/run_benchmarks.py [--quick] [--only SECTION]``.
+
+Sections (all in one process per section, on one machine; memory cases in subprocesses):
+
+methods  the paper scenario: scaled to T - 1e-9 and to t_end, physical to T - 1e-3, rk4 at
+         h = 1e-5 as far as it gets and to 0.995 T, SciPy solve_ivp (Radau, CasADi Jacobian) on the
+         physical formulation to 0.95 T; errors at t = 0.95 T against a tight-tolerance reference
+scaling  random 4-regular graphs N = 6, 26, 100, 200: build time, integration time, memory, Jacobian nnz
+solvers  CasADi linear solvers for the Newton systems at N = 26 and 52
+cycles   C_N with the paper's gains: largest N with bounded scaled errors; verifier's c against lambda_2
+batch    100 runs of the paper scenario, serial against both cores
+
+Results go to benchmarks/results.json; docs/benchmarks.md is regenerated from them.
+Needs the 'bench' extra (networkx for the random regular graphs).
+"""
+from __future__ import annotations
+
+import argparse
+import copy
+import json
+import math
+import os
+import platform
+import subprocess
+import sys
+import time
+import tomllib
+from datetime import date
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+RESULTS = ROOT / "benchmarks" / "results.json"
+PAPER = ROOT / "examples" / "paper.toml"
+
+
+def paper_doc() -> dict:
+    return tomllib.loads(PAPER.read_text())
+
+
+def random_regular_doc(N: int, seed: int = 1) -> dict:
+    import networkx as nx
+
+    G = nx.random_regular_graph(4, N, seed=seed)
+    d = paper_doc()
+    d["name"] = f"random-4-regular-{N}"
+    d["network"] = {"n_agents": N, "edges": [[int(i), int(j), 1.0] for i, j in G.edges()]}
+    d["objective"]["formation"] = "none"
+    d["initial"]["y"] = np.random.default_rng(seed + 1).uniform(-3, 3, (N, 2)).tolist()
+    d["initial"]["theta_hat"] = [2.0, 2.0, 2.0]
+    return d
+
+
+def machine() -> dict:
+    cpu = platform.processor() or ""
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                cpu = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    mem = ""
+    try:
+        kb = int(Path("/proc/meminfo").read_text().split()[1])
+        mem = f"{kb / 2**20:.0f} GiB"
+    except (OSError, ValueError, IndexError):
+        pass
+    import casadi
+
+    return {"cpu": cpu, "cores": os.cpu_count(), "memory": mem, "python": platform.python_version(),
+            "casadi": casadi.__version__, "numpy": np.__version__, "date": date.today().isoformat()}
+
+
+# ------------------------------------------------------------------ methods
+def bench_methods(quick: bool) -> dict:
+    from dptco_sym.closed_loop import ClosedLoop
+    from dptco_sym.errors import ComputationError
+    from dptco_sym.scenario import parse_scenario
+    from dptco_sym.simulate import SimulationSettings, simulate
+    from dptco_sym.system import build_system
+
+    system = build_system(parse_scenario(paper_doc(), str(PAPER)))
+    T = system.schedule.T
+    t_cmp = 0.95 * T
+    ref = simulate(system, SimulationSettings(rtol=1e-12, atol=1e-14, max_num_steps=2_000_000), t_eval=[t_cmp])
+    k_ref = ref.at(t_cmp)
+
+    def err(res):
+        try:
+            k = res.at(t_cmp)
+        except KeyError:
+            return None
+        return float(max(np.max(np.abs(getattr(res, n)[k] - getattr(ref, n)[k_ref])) for n in ("y", "varpi", "v")))
+
+    rows = []
+
+    def run(label, settings, reached_key="closest_to_T"):
+        t0 = time.perf_counter()
+        try:
+            res = simulate(system, settings, t_eval=[t_cmp])
+            failure = None
+        except ComputationError as exc:
+            res, failure = exc.partial, exc.reason
+        wall = time.perf_counter() - t0
+        s = res.stats
+        pre = res.pre_T
+        t_last = float(res.t[pre][-1])
+        rows.append({"label": label, "method": settings.method, "jit": settings.jit, "wall_s": wall,
+                     "reached_T_minus": float(T - t_last) if settings.method != "scaled" else res.closest_to_T,
+                     "nsteps": int(s.get("nsteps", 0)), "nfevals": int(s.get("nfevals", 0)),
+                     "njevals": int(s.get("njevals", 0)), "error_at_095T": err(res), "failure": failure,
+                     "error_at_T": res.error_at_T})
+        print(f"  {label}: {wall:.2f} s, {rows[-1]['nsteps']} steps, reached T - {rows[-1]['reached_T_minus']:.3g}, "
+              f"error {rows[-1]['error_at_095T']}", flush=True)
+
+    base = dict(t_end=T)
+    run("scaled, to T - 1e-9", SimulationSettings(**base))
+    run("scaled, to T - 1e-9, compiled", SimulationSettings(jit=True, **base))
+    run("scaled, to T - 1e-9, compiled (cached)", SimulationSettings(jit=True, **base))
+    run("scaled, to t_end = 5 s, compiled", SimulationSettings(jit=True, t_end=5.0))
+    run("physical, to T - 1e-3, compiled", SimulationSettings(method="physical", physical_stop=1e-3, jit=True,
+                                                             max_num_steps=5_000_000, **base))
+    run("rk4 h = 1e-5, to 0.995 T, compiled", SimulationSettings(method="rk4", physical_stop=0.005 * T, jit=True,
+                                                                **base))
+    run("rk4 h = 1e-5, as far as it gets, compiled", SimulationSettings(method="rk4", physical_stop=1e-6, jit=True,
+                                                                       **base))
+    # SciPy Radau on the physical formulation with the CasADi Jacobian, to 0.95 T
+    from scipy.integrate import solve_ivp
+    import casadi as ca
+
+    cl = ClosedLoop(system)
+    x = ca.SX.sym("x", cl.layout.n_physical)
+    t = ca.SX.sym("t")
+    f = ca.Function("f", [t, x], [cl.physical(t, x)])
+    jac = ca.Function("j", [t, x], [ca.jacobian(cl.physical(t, x), x)])
+    counts = {"f": 0, "j": 0}
+
+    def fun(tt, xx):
+        counts["f"] += 1
+        return np.asarray(f(tt, xx)).ravel()
+
+    def jfun(tt, xx):
+        counts["j"] += 1
+        return np.asarray(jac(tt, xx))
+
+    t0 = time.perf_counter()
+    sol = solve_ivp(fun, (0.0, t_cmp), cl.initial_physical(), method="Radau", jac=jfun, rtol=1e-10, atol=1e-12,
+                    t_eval=[t_cmp])
+    wall = time.perf_counter() - t0
+    sl = cl.layout.physical_slices()
+    xe = sol.y[:, -1]
+    e = max(np.max(np.abs(xe[sl[k]].reshape(6, 2) - getattr(ref, n)[k_ref]))
+            for k, n in (("q", "y"), ("varpi", "varpi"), ("v", "v")))
+    rows.append({"label": "scipy solve_ivp Radau (CasADi Jacobian), to 0.95 T", "method": "scipy-radau", "jit": False,
+                 "wall_s": wall, "reached_T_minus": float(T - sol.t[-1]), "nsteps": int(len(sol.t) and sol.nfev),
+                 "nfevals": counts["f"], "njevals": counts["j"], "error_at_095T": float(e),
+                 "failure": None if sol.success else sol.message, "error_at_T": None})
+    rows[-1]["nsteps"] = None  # solve_ivp does not report steps; nfev/njev are exact counts
+    print(f"  scipy Radau: {wall:.2f} s, {counts['f']} f, {counts['j']} J, error {e:.3g}", flush=True)
+    by = {r["label"]: r for r in rows}
+    ratios = {
+        "scaled(T-1e-9) vs physical(T-1e-3)": by["physical, to T - 1e-3, compiled"]["wall_s"]
+        / by["scaled, to T - 1e-9, compiled (cached)"]["wall_s"],
+        "scaled(T-1e-9) vs rk4(0.995T)": by["rk4 h = 1e-5, to 0.995 T, compiled"]["wall_s"]
+        / by["scaled, to T - 1e-9, compiled (cached)"]["wall_s"],
+    }
+    return {"rows": rows, "ratios": ratios, "reference": "scaled, rtol 1e-12, atol 1e-14",
+            "tolerances": "rtol 1e-10, atol 1e-12 for every CVODES run"}
+
+
+# ------------------------------------------------------------------ scaling
+def scaling_case(N: int, jit: bool, linear_solver: str) -> dict:
+    """One scaling case in this (fresh) process; prints JSON."""
+    import resource
+
+    import casadi as ca
+
+    from dptco_sym.closed_loop import ClosedLoop
+    from dptco_sym.errors import ComputationError
+    from dptco_sym.scenario import parse_scenario
+    from dptco_sym.simulate import SimulationSettings, simulate
+    from dptco_sym.system import build_system
+
+    t0 = time.perf_counter()
+    system = build_system(parse_scenario(random_regular_doc(N), f"<rr4-{N}>"))
+    cl = ClosedLoop(system)
+    X = ca.SX.sym("X", cl.layout.n_scaled)
+    J = ca.jacobian(cl.scaled(X), X)
+    build = time.perf_counter() - t0
+    settings = SimulationSettings(t_end=system.schedule.T + 0.5, jit=jit, linear_solver=linear_solver)
+    t0 = time.perf_counter()
+    try:
+        res = simulate(system, settings)
+        failure = None
+    except ComputationError as exc:
+        res, failure = exc.partial, exc.reason
+    wall = time.perf_counter() - t0
+    s = res.summary()
+    return {"N": N, "states": cl.layout.n_scaled, "jac_nnz": int(J.nnz()), "build_s": build, "integrate_s": wall,
+            "nsteps": s["nsteps"], "closest_to_T": s["closest_to_T"], "error_at_T": s["error_at_T"],
+            "scaled_error_max": s.get("scaled_error_max"), "failure": failure, "jit": jit,
+            "linear_solver": linear_solver,
+            "max_rss_MiB": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024}
+
+
+def _subprocess_case(N: int, jit: bool, ls: str) -> dict:
+    out = subprocess.run([sys.executable, __file__, "--case", str(N), "--jit", str(int(jit)), "--ls", ls],
+                         capture_output=True, text=True, cwd=ROOT)
+    if out.returncode != 0:
+        return {"N": N, "failure": out.stderr.strip().splitlines()[-1] if out.stderr else "crashed"}
+    return json.loads(out.stdout.strip().splitlines()[-1])
+
+
+def bench_scaling(quick: bool) -> dict:
+    Ns = [6, 26] if quick else [6, 26, 100, 200]
+    rows = []
+    for N in Ns:
+        r = _subprocess_case(N, False, "qr")
+        rows.append(r)
+        print(f"  N = {N}: {r}", flush=True)
+    ok = [r for r in rows if r.get("integrate_s") and r["N"] >= 26]
+    fit = None
+    if len(ok) >= 2:
+        x = np.log([r["N"] for r in ok])
+        fit = {"exponent_integration": float(np.polyfit(x, np.log([r["integrate_s"] for r in ok]), 1)[0]),
+               "exponent_per_step": float(np.polyfit(x, np.log([r["integrate_s"] / r["nsteps"] for r in ok]), 1)[0]),
+               "range": [ok[0]["N"], ok[-1]["N"]]}
+    return {"rows": rows, "fit": fit}
+
+
+def bench_solvers(quick: bool) -> dict:
+    rows = []
+    for N in ([26] if quick else [26, 52]):
+        for ls in ("qr", "csparse"):
+            r = _subprocess_case(N, False, ls)
+            rows.append(r)
+            print(f"  N = {N}, {ls}: {r.get('integrate_s')}", flush=True)
+    return {"rows": rows}
+
+
+# ------------------------------------------------------------------ cycles
+def bench_cycles(quick: bool) -> dict:
+    from dptco_sym.certify import converged
+    from dptco_sym.design import design_gains
+    from dptco_sym.errors import ComputationError
+    from dptco_sym.scenario import parse_scenario
+    from dptco_sym.simulate import SimulationSettings, simulate
+    from dptco_sym.system import build_system
+    from dptco_sym.verify import problem_constants
+
+    rows = []
+    Ns = [6, 10, 16] if quick else [6, 8, 10, 12, 14, 16, 20, 24, 32, 40, 48]
+    for N in Ns:
+        d = paper_doc()
+        d["network"] = {"n_agents": N, "graph": "cycle"}
+        d["objective"]["formation"] = "polygon"
+        d["initial"]["y"] = np.random.default_rng(N).uniform(-3, 3, (N, 2)).tolist()
+        system = build_system(parse_scenario(d, f"<C{N}>"))
+        pc = problem_constants(system)
+        c_min = 4 * 2.44 * pc.b_tilde * (1 + pc.delta_bar)
+        c_design = design_gains(pc).gains.c
+        t0 = time.perf_counter()
+        try:
+            res = simulate(system, SimulationSettings(t_end=2.0, rtol=1e-8, atol=1e-10, max_num_steps=100000))
+            ok, why = converged(res)
+            emax = res.summary().get("scaled_error_max")
+        except ComputationError as exc:
+            ok, why, emax = False, exc.reason, None
+        rows.append({"N": N, "lambda_2": pc.lambda_2, "c_min_DC2": c_min, "c_design": c_design,
+                     "converged": ok, "why": why, "scaled_error_max": emax, "wall_s": time.perf_counter() - t0})
+        print(f"  C_{N}: lambda_2 {pc.lambda_2:.4g}, c_min {c_min:.4g}, c_design {c_design:.4g}, {why}", flush=True)
+    good = [r["N"] for r in rows if r["converged"]]
+    first_bad = next((r["N"] for r in rows if not r["converged"]), None)
+    x = np.log([1 / r["lambda_2"] for r in rows if r["lambda_2"] < 1])
+    y = np.log([r["c_design"] for r in rows if r["lambda_2"] < 1])
+    slope = float(np.polyfit(x, y, 1)[0]) if len(x) >= 2 else None
+    return {"rows": rows, "largest_bounded_N": max(good) if good else None,
+            "largest_bounded_before_first_failure": max([n for n in good if first_bad is None or n < first_bad],
+                                                        default=None),
+            "first_unbounded_N": first_bad, "c_design_vs_inv_lambda2_exponent": slope}
+
+
+# ------------------------------------------------------------------ batch
+def bench_batch(quick: bool) -> dict:
+    from dptco_sym.batch import make_runs, run_batch
+
+    n = 10 if quick else 100
+    runs = make_runs(paper_doc(), n, vary="initial", seed=0, spread=0.5)
+    out = {}
+    for workers in (1, 2):
+        res = run_batch(runs, workers=workers, out=None, progress=False)
+        out[f"workers_{workers}"] = {"wall_s": res.wall_s, "ok": res.n_ok, "failed": res.n_failed,
+                                     "processes": len({d.get("pid") for d in res.results})}
+        print(f"  {n} runs, {workers} worker(s): {res.wall_s:.1f} s, {res.n_ok} ok", flush=True)
+    out["speedup"] = out["workers_1"]["wall_s"] / out["workers_2"]["wall_s"]
+    out["runs"] = n
+    return out
+
+
+# ------------------------------------------------------------------ report
+def write_markdown(results: dict) -> None:
+    m = results["machine"]
+    L = ["# Benchmarks", "",
+         f"Machine: {m['cpu']}, {m['cores']} cores, {m['memory']}; Python {m['python']}, CasADi {m['casadi']}, "
+         f"NumPy {m['numpy']}. Date: {m['date']}. Generated by `python benchmarks/run_benchmarks.py` "
+         "(raw numbers in `benchmarks/results.json`).", ""]
+    if "methods" in results:
+        r = results["methods"]
+        L += ["## Methods on the paper scenario", "",
+              f"Tolerances: {r['tolerances']}. Error: max abs difference of y, varpi, v at t = 0.95 T = 1.9 s "
+              f"against the reference ({r['reference']}).", "",
+              "| run | wall [s] | reached T - t | steps | RHS evals | Jacobian evals | error at 0.95 T | outcome |",
+              "|---|---|---|---|---|---|---|---|"]
+        for row in r["rows"]:
+            err = "-" if row["error_at_095T"] is None else f"{row['error_at_095T']:.1e}"
+            steps = "-" if row["nsteps"] is None else f"{row['nsteps']}"
+            outcome = "ok" if not row["failure"] else row["failure"].split(":")[0]
+            L.append(f"| {row['label']} | {row['wall_s']:.2f} | {row['reached_T_minus']:.2g} | {steps} | "
+                     f"{row['nfevals']} | {row['njevals']} | {err} | {outcome} |")
+        L += ["", "Ratios measured in that run:", ""]
+        for k, v in r["ratios"].items():
+            L.append(f"- {k}: **{v:.1f}x**")
+        L.append("")
+    if "scaling" in results:
+        r = results["scaling"]
+        L += ["## Scaling over N (random 4-regular graphs, scaled method, qr)", "",
+              "Seeded random 4-regular graphs, the paper's gains and objective without formation, initial positions "
+              "uniform in [-3, 3]^2 (seeded), theta_hat(t0) = [2, 2, 2], run to T - 1e-9 and 0.5 s beyond.", "",
+              "| N | states | Jacobian nnz | build [s] | integration [s] | steps | per step [us] | peak RSS [MiB] | error at T |",
+              "|---|---|---|---|---|---|---|---|---|"]
+        for row in r["rows"]:
+            if row.get("integrate_s") is None:
+                L.append(f"| {row['N']} | failed: {row.get('failure')} |||||||| ")
+                continue
+            L.append(f"| {row['N']} | {row['states']} | {row['jac_nnz']} | {row['build_s']:.2f} | "
+                     f"{row['integrate_s']:.1f} | {row['nsteps']} | {1e6 * row['integrate_s'] / row['nsteps']:.0f} | "
+                     f"{row['max_rss_MiB']:.0f} | {row['error_at_T']:.1e} |")
+        if r.get("fit"):
+            f = r["fit"]
+            L += ["", f"Fitted exponent of the integration time between N = {f['range'][0]} and {f['range'][1]}: "
+                  f"**N^{f['exponent_integration']:.2f}** (per step: N^{f['exponent_per_step']:.2f}).", ""]
+    if "solvers" in results:
+        L += ["## Linear solvers for CVODES' Newton systems", "",
+              "| N | linear_solver | integration [s] | steps |", "|---|---|---|---|"]
+        for row in results["solvers"]["rows"]:
+            L.append(f"| {row['N']} | {row.get('linear_solver')} | {row.get('integrate_s', float('nan')):.1f} | "
+                     f"{row.get('nsteps')} |")
+        L += ["", "`lapacklu` (dense) was 8x slower than `csparse` at N = 26 in a probe; `ma27` is not shipped with "
+              "the CasADi wheel. The matrix-free schemes (`newton_scheme` gmres/bcgstab/tfqmr) still assemble "
+              "the Jacobian as preconditioner and were not faster.", ""]
+    if "cycles" in results:
+        r = results["cycles"]
+        L += ["## Cycle graphs C_N with the paper's gains", "",
+              "| N | lambda_2 | c required by DC2 | c of the certified design | bounded scaled errors |",
+              "|---|---|---|---|---|"]
+        for row in r["rows"]:
+            L.append(f"| {row['N']} | {row['lambda_2']:.4g} | {row['c_min_DC2']:.4g} | {row['c_design']:.4g} | "
+                     f"{'yes' if row['converged'] else 'no: ' + row['why'][:60]} |")
+        L += ["", f"Largest N with bounded scaled errors: **{r['largest_bounded_before_first_failure']}**; "
+              f"first N without: {r['first_unbounded_N']}. The certified c grows like "
+              f"(1/lambda_2)^{r['c_design_vs_inv_lambda2_exponent']:.2f} for lambda_2 < 1.", ""]
+    if "batch" in results:
+        r = results["batch"]
+        L += ["## Batched runs", "",
+              f"{r['runs']} runs of the paper scenario (initial positions perturbed by +-0.5, seeded) through a "
+              "ProcessPoolExecutor:", "",
+              f"- 1 worker: {r['workers_1']['wall_s']:.1f} s; 2 workers: {r['workers_2']['wall_s']:.1f} s "
+              f"(**speed-up {r['speedup']:.2f}**), {r['workers_2']['ok']} of {r['runs']} runs succeeded.", ""]
+    (ROOT / "docs").mkdir(exist_ok=True)
+    (ROOT / "docs" / "benchmarks.md").write_text("\n".join(L) + "\n")
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--quick", action="store_true")
+    ap.add_argument("--only", nargs="*", choices=["methods", "scaling", "solvers", "cycles", "batch"])
+    ap.add_argument("--case", type=int)
+    ap.add_argument("--jit", type=int, default=0)
+    ap.add_argument("--ls", default="qr")
+    args = ap.parse_args()
+    if args.case:
+        print(json.dumps(scaling_case(args.case, bool(args.jit), args.ls)))
+        return 0
+    results = json.loads(RESULTS.read_text()) if RESULTS.exists() else {}
+    results["machine"] = machine()
+    sections = args.only or ["methods", "scaling", "solvers", "cycles", "batch"]
+    for name in sections:
+        print(f"[{name}]", flush=True)
+        results[name] = globals()[f"bench_{name}"](args.quick)
+        RESULTS.write_text(json.dumps(results, indent=2, default=float) + "\n")
+        write_markdown(results)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,108 @@
+"""Issue 6 features: compiled fast path, sparse Jacobian, batched runs (timings live in benchmarks/)."""
+from __future__ import annotations
+
+import json
+import shutil
+from concurrent.futures import ThreadPoolExecutor
+
+import casadi as ca
+import numpy as np
+import pytest
+
+from conftest import PAPER, paper_dict, run_cli
+from dptco_sym.batch import BatchRun, make_runs, run_batch
+from dptco_sym.closed_loop import ClosedLoop
+from dptco_sym.scenario import parse_scenario
+from dptco_sym.simulate import SimulationSettings, simulate
+from dptco_sym.system import build_system
+
+
+def _cycle(N: int):
+    d = paper_dict()
+    d["network"] = {"n_agents": N, "graph": "cycle"}
+    d["objective"]["formation"] = "polygon"
+    d["initial"]["y"] = np.random.default_rng(N).uniform(-3, 3, (N, 2)).tolist()
+    return build_system(parse_scenario(d, f"C{N}"))
+
+
+def test_jacobian_is_sparse_arrowhead():
+    """The psi_1 removal must not couple every agent to every other: nnz grows linearly in N, and the
+    only dense row/column belong to the auxiliary mean m and ell."""
+    per_agent = []
+    for N in (6, 12, 24):
+        cl = ClosedLoop(_cycle(N))
+        X = ca.SX.sym("X", cl.layout.n_scaled)
+        J = ca.jacobian(cl.scaled(X), X)
+        sp = J.sparsity()
+        dense = np.array(ca.DM(sp, 1))
+        sl = cl.layout.scaled_slices()
+        body = np.r_[0:sl["ell"].start]
+        row_counts = dense[np.ix_(body, body)].sum(axis=1)
+        assert row_counts.max() <= 16  # an agent's equations touch itself and its two neighbours
+        per_agent.append(J.nnz() / N)
+    assert max(per_agent) / min(per_agent) < 1.3
+
+
+@pytest.mark.skipif(shutil.which("gcc") is None, reason="gcc not installed")
+def test_jit_gives_identical_results_and_caches(tmp_path, monkeypatch, paper_system):
+    monkeypatch.setenv("DPTCO_JIT_CACHE", str(tmp_path / "cache"))
+    a = simulate(paper_system, SimulationSettings(t_end=2.2), t_eval=[1.0, 1.9])
+    b = simulate(paper_system, SimulationSettings(t_end=2.2, jit=True), t_eval=[1.0, 1.9])
+    libs = sorted((tmp_path / "cache").glob("*.so"))
+    assert len(libs) >= 1
+    for t in (1.0, 1.9):
+        np.testing.assert_allclose(a.y[a.at(t)], b.y[b.at(t)], atol=1e-10)
+    stamp = [p.stat().st_mtime_ns for p in libs]
+    simulate(paper_system, SimulationSettings(t_end=2.2, jit=True))
+    assert [p.stat().st_mtime_ns for p in sorted((tmp_path / "cache").glob("*.so"))] == stamp  # cache hit
+
+
+def test_linear_solvers_agree(paper_system):
+    ys = []
+    for ls in ("qr", "csparse"):
+        r = simulate(paper_system, SimulationSettings(t_end=2.0, linear_solver=ls), t_eval=[1.5])
+        ys.append(r.y[r.at(1.5)])
+    np.testing.assert_allclose(ys[0], ys[1], atol=1e-8)
+
+
+def test_batch_failure_does_not_sink_and_results_stream(tmp_path):
+    doc = paper_dict()
+    doc["simulation"]["t_end"] = 2.1
+    runs = make_runs(doc, 3, vary="initial", seed=1, spread=0.3)
+    bad = dict(doc)
+    bad = json.loads(json.dumps(doc))
+    bad["gains"]["c"] = -1.0  # invalid: this run must fail alone
+    runs.append(BatchRun(3, bad, "bad gains"))
+    res = run_batch(runs, executor=ThreadPoolExecutor(max_workers=2), out=tmp_path, progress=False)
+    assert res.n_ok == 3 and res.n_failed == 1
+    failed = [d for d in res.results if not d["ok"]]
+    assert failed[0]["index"] == 3 and "gains.c" in failed[0]["error"]
+    lines = (tmp_path / "results.jsonl").read_text().splitlines()
+    assert len(lines) == 4 and {json.loads(x)["index"] for x in lines} == {0, 1, 2, 3}
+    for d in res.results:
+        if d["ok"]:
+            assert d["summary"]["error_at_T"] < 1e-8
+    # perturbed initial positions give different runs with the same optimum structure
+    zs = [tuple(d["summary"]["z_star"]) for d in res.results if d["ok"]]
+    assert len(set(zs)) == 3
+
+
+def test_batch_variations():
+    doc = paper_dict()
+    th = make_runs(doc, 4, vary="theta", seed=2)
+    for r in th:
+        arr = np.array(r.scenario["model"]["theta"])
+        assert arr.shape == (6, 3)
+        box = np.array(doc["model"]["theta_bounds"])
+        assert np.all(arr >= box[:, 0]) and np.all(arr <= box[:, 1])
+    g = make_runs(doc, 4, vary="gains", seed=2, spread=1.0)
+    assert all(0.1 <= r.gain_scale <= 10 for r in g) and len({r.gain_scale for r in g}) == 4
+
+
+def test_batch_cli_processes(tmp_path):
+    res = run_cli("batch", PAPER, "--out", tmp_path, "--runs", "2", "--vary", "initial", "--spread", "0.2",
+                  "--workers", "2", "--quiet")
+    assert res.returncode == 0, res.stderr
+    assert "2 of 2 runs succeeded" in res.stdout
+    docs = [json.loads(x) for x in (tmp_path / "results.jsonl").read_text().splitlines()]
+    assert len(docs) == 2 and all(d["ok"] for d in docs)
