@@ -97,6 +97,16 @@ class ClosedLoop:
         return out
 
     # ------------------------------------------------------- physical
+    def _controller(self, i: int, mu, mu_t, qi, qdi, e_y, thi):
+        """pi^i (eq:pi^i) with z1, z2 (eq:z_1^i, eq:z_2^i); returns (tau, Omega, qdot + k1 mu e_y)."""
+        g = self.gains
+        k1, k2 = g.k1[i], g.k2[i]
+        z1 = ((g.iota - 1) * mu_t + k1 * mu) * qdi + g.iota * k1 * mu * mu_t * e_y
+        z2 = k1 * mu * e_y
+        Om = self._Omega(qi, qdi, z1, z2)
+        s = qdi + k1 * mu * e_y
+        return -k2 * mu * s - ca.mtimes(Om, thi), Om, s
+
     @cached_property
     def physical(self) -> ca.Function:
         """f(t, x) -> xdot on [t0, T + t0) (eq:dot_varpi)-(eq:dot_hat_theta)."""
@@ -118,18 +128,13 @@ class ClosedLoop:
             d_varpi.append(-g.c * mu * (grad + chi[i] + _agent(v, i, n)))
             d_v.append(g.c * mu * chi[i])
             e_y = yb - _agent(varpi, i, n)
-            k1, k2, sg = g.k1[i], g.k2[i], g.sigma[i]
-            z1 = ((g.iota - 1) * mu_t + k1 * mu) * qdi + g.iota * k1 * mu * mu_t * e_y
-            z2 = k1 * mu * e_y
-            Om = self._Omega(qi, qdi, z1, z2)
-            s = qdi + k1 * mu * e_y
-            tau = -k2 * mu * s - ca.mtimes(Om, thi)
+            tau, Om, s = self._controller(i, mu, mu_t, qi, qdi, e_y, thi)
             th_true = ca.DM(self.system.theta[i])
             Mi = self._M(qi, th_true)
             Ci = self._C(qi, qdi, th_true)
             d_q.append(qdi)
             d_qd.append(ca.solve(Mi, tau - ca.mtimes(Ci, qdi)))
-            d_th.append(2 * mu ** (2 * g.iota - 2) * ca.mtimes(Om.T, s) - sg * mu * thi)
+            d_th.append(2 * mu ** (2 * g.iota - 2) * ca.mtimes(Om.T, s) - g.sigma[i] * mu * thi)
         rhs = ca.vertcat(*(d_varpi + d_v + d_q + d_qd + d_th))
         return ca.Function("physical_rhs", [t, x], [rhs], ["t", "x"], ["xdot"])
 
@@ -148,10 +153,7 @@ class ClosedLoop:
         for i in range(N):
             qi, qdi, thi = _agent(q, i, n), _agent(qd, i, n), _agent(th, i, p)
             e_y = qi - ca.DM(self.offsets[i]) - _agent(varpi, i, n)
-            k1, k2 = g.k1[i], g.k2[i]
-            z1 = ((g.iota - 1) * mu_t + k1 * mu) * qdi + g.iota * k1 * mu * mu_t * e_y
-            z2 = k1 * mu * e_y
-            taus.append(-k2 * mu * (qdi + k1 * mu * e_y) - ca.mtimes(self._Omega(qi, qdi, z1, z2), thi))
+            taus.append(self._controller(i, mu, mu_t, qi, qdi, e_y, thi)[0])
         return ca.Function("physical_tau", [t, x], [ca.vertcat(*taus)], ["t", "x"], ["tau"])
 
     # -------------------------------------------------------- scaled

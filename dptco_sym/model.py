@@ -406,15 +406,17 @@ class ELModel:
         return "\n".join(lines) + "\n"
 
     def _cse(self):
-        return sp.cse(list(self.Omega), symbols=sp.numbered_symbols("w"), optimizations="basic")
+        """Common subexpressions of Omega and the map from symbols to array elements q[k], qdot[k], ..."""
+        subs, exprs = sp.cse(list(self.Omega), symbols=sp.numbered_symbols("w"), optimizations="basic")
+        arg_map = {}
+        for name, syms in (("q", self.q), ("qdot", self.qdot), ("x1", self.x1), ("x2", self.x2)):
+            for k, sym in enumerate(syms):
+                arg_map[sym] = sp.Symbol(f"{name}[{k}]")
+        return subs, exprs, arg_map
 
     def export_c(self, function_name: str = "dptco_regressor") -> str:
         """A C99 function writing Omega (row-major, n x p) with common subexpressions eliminated."""
-        subs, exprs = self._cse()
-        arg_map = {}
-        for name, syms in (("q", self.q), ("qdot", self.qdot), ("x1", self.x1), ("x2", self.x2)):
-            for k, s in enumerate(syms):
-                arg_map[s] = sp.Symbol(f"{name}[{k}]")
+        subs, exprs, arg_map = self._cse()
         out = [
             f"/* Regressor of model '{self.name}': M(q) x1 + C(q, qdot) x2 = Omega theta.",
             f" * theta = [{', '.join(s.name for s in self.theta)}]; Omega is {self.n} x {self.p}, row-major. */",
@@ -436,11 +438,7 @@ class ELModel:
         from sympy.printing.numpy import NumPyPrinter
 
         printer = NumPyPrinter({"fully_qualified_modules": True})
-        subs, exprs = self._cse()
-        arg_map = {}
-        for name, syms in (("q", self.q), ("qdot", self.qdot), ("x1", self.x1), ("x2", self.x2)):
-            for k, s in enumerate(syms):
-                arg_map[s] = sp.Symbol(f"{name}[{k}]")
+        subs, exprs, arg_map = self._cse()
         out = [
             f'"""Regressor of model {self.name!r}: M(q) x1 + C(q, qdot) x2 = Omega theta.',
             "",

@@ -216,9 +216,43 @@ def _segments(start: float, stop: float, breakpoints, n_segments: int, geometric
     return np.array(out)
 
 
+def _segment_loop(F: ca.Function, x0: np.ndarray, bounds: np.ndarray, K: int, params, where, method: str,
+                  settings: SimulationSettings, desc: str):
+    """Call the normalised-segment integrator ``F`` once per segment [a, b] of ``bounds``.
+
+    ``params(a, b)`` gives F's parameter vector and ``where(a, b, x)`` the text locating a failure.
+    Returns the output abscissae (K per segment, the segment end exact), the states, the
+    accumulated statistics and the failure reason (None if every segment succeeded).
+    """
+    out_s, out_x, stats, failure = [bounds[0]], [x0], {}, None
+    bar = _progress(len(bounds) - 1, settings.progress, desc)
+    x = x0
+    frac = np.linspace(0, 1, K + 1)[1:]
+    for a, b in zip(bounds[:-1], bounds[1:]):
+        try:
+            res = np.asarray(F(x0=x, p=params(a, b))["xf"])
+        except RuntimeError as exc:
+            failure = _readable(exc, where(a, b, x), method)
+            break
+        _accumulate(stats, F.stats())
+        if not np.all(np.isfinite(res)):
+            failure = f"non-finite values {where(a, b, x)}"
+            break
+        pts = a + (b - a) * frac
+        pts[-1] = b
+        out_s.extend(pts)
+        out_x.extend(res.T)
+        x = res[:, -1]
+        if bar:
+            bar.update()
+    if bar:
+        bar.close()
+    return np.array(out_s), np.array(out_x), stats, failure
+
+
 # --------------------------------------------------------------- pre-T phases
 def _run_scaled(cl: ClosedLoop, settings: SimulationSettings, t_eval_pre) -> dict:
-    sysm, sch, g = cl.system, cl.system.schedule, cl.gains
+    sch, g = cl.system.schedule, cl.gains
     T_end = sch.T + sch.t0
     X0 = cl.scaled_from_physical(sch.t0, cl.initial_physical())
     # aim 0.1 % past the requested distance: ell is integrated, so the reached remaining time
@@ -248,36 +282,16 @@ def _run_scaled(cl: ClosedLoop, settings: SimulationSettings, t_eval_pre) -> dic
     Xs = ca.SX.sym("X", cl.layout.n_scaled)
     dS = ca.SX.sym("dS")
     F = _cvodes("scaled_cvodes", dS * cl.scaled(Xs), Xs, dS, settings, np.linspace(0, 1, K + 1)[1:])
-    out_s, out_X, stats = [0.0], [X0], {}
-    failure = None
-    bar = _progress(len(bounds) - 1, settings.progress, "scaled")
-    X = X0
-    for a, b in zip(bounds[:-1], bounds[1:]):
-        try:
-            res = np.asarray(F(x0=X, p=b - a)["xf"])
-        except RuntimeError as exc:
-            failure = _readable(exc, f"in the mu-clock segment s in [{a:.6g}, {b:.6g}] "
-                                     f"(T - t = {float(sch.tau_from_ell(X[cl.layout.scaled_slices()['ell']][0])):.3g})",
-                                "scaled")
-            break
-        _accumulate(stats, F.stats())
-        if not np.all(np.isfinite(res)):
-            failure = f"non-finite values in the mu-clock segment s in [{a:.6g}, {b:.6g}]"
-            break
-        out_s.extend(a + (b - a) * np.linspace(0, 1, K + 1)[1:])
-        out_X.extend(res.T)
-        X = res[:, -1]
-        if bar:
-            bar.update()
-    if bar:
-        bar.close()
-    Xarr = np.array(out_X)
+    ell_slice = cl.layout.scaled_slices()["ell"]
+    where = lambda a, b, x: (f"in the mu-clock segment s in [{a:.6g}, {b:.6g}] "
+                             f"(T - t = {float(sch.tau_from_ell(x[ell_slice][0])):.3g})")
+    s_arr, Xarr, stats, failure = _segment_loop(F, X0, bounds, K, lambda a, b: b - a, where, "scaled",
+                                                settings, "scaled")
     conv = cl.physical_from_scaled.map(len(Xarr))
     rem, varpi, v, y, qdot, tau, th = (np.asarray(a).T for a in conv(Xarr.T))
     rem = rem.ravel()
     t = T_end - rem
     t[0] = sch.t0
-    s_arr = np.array(out_s)
     for tu, su in zip(t_eval_pre, s_user):   # user times exactly on the grid
         hit = np.nonzero(np.isclose(s_arr, su, rtol=0, atol=1e-12 * max(1.0, su)))[0]
         if hit.size:
@@ -319,30 +333,10 @@ def _run_physical(cl: ClosedLoop, settings: SimulationSettings, t_eval_pre) -> d
     sig = ca.SX.sym("sigma")
     rhs = par[1] * cl.physical(par[0] + sig * par[1], xs_sym)
     F = _cvodes("physical_cvodes", rhs, xs_sym, par, settings, np.linspace(0, 1, K + 1)[1:], t=sig)
-    x = cl.initial_physical()
-    out_t, out_x, stats, failure = [sch.t0], [x], {}, None
-    bar = _progress(len(bounds) - 1, settings.progress, "physical")
-    for a, b in zip(bounds[:-1], bounds[1:]):
-        try:
-            res = np.asarray(F(x0=x, p=[a, b - a])["xf"])
-        except RuntimeError as exc:
-            failure = _readable(exc, f"in physical time t in [{a:.9g}, {b:.9g}] (T - t = {T_end - a:.3g})")
-            break
-        _accumulate(stats, F.stats())
-        if not np.all(np.isfinite(res)):
-            failure = f"non-finite values in t in [{a:.9g}, {b:.9g}]"
-            break
-        ts = a + (b - a) * np.linspace(0, 1, K + 1)[1:]
-        ts[-1] = b
-        out_t.extend(ts)
-        out_x.extend(res.T)
-        x = res[:, -1]
-        if bar:
-            bar.update()
-    if bar:
-        bar.close()
-    t = np.array(out_t)
-    arrs = _physical_arrays(cl, t, np.array(out_x))
+    where = lambda a, b, x: f"in physical time t in [{a:.9g}, {b:.9g}] (T - t = {T_end - a:.3g})"
+    t, xs, stats, failure = _segment_loop(F, cl.initial_physical(), bounds, K, lambda a, b: [a, b - a], where,
+                                          "physical", settings, "physical")
+    arrs = _physical_arrays(cl, t, xs)
     return dict(t=t, remaining=T_end - t, stats=stats, failure=failure, scaled={}, **arrs)
 
 
