@@ -70,20 +70,27 @@ def converged(res: SimulationResult, tol: float = 1e-6) -> tuple[bool, str]:
     return True, "converged with bounded scaled errors"
 
 
-def frontier(system: NetworkedSystem, direction: Gains | None = None, *, tol: float = 1e-6,
-             iterations: int = 10, progress=None) -> dict:
+GAIN_NAMES = ("c", "k1", "k2", "sigma")
+
+
+def frontier(system: NetworkedSystem, direction: Gains | None = None, *, which: tuple[str, ...] = GAIN_NAMES,
+             tol: float = 1e-6, iterations: int = 10, progress=None) -> dict:
     """Bisect (in log scale) for the smallest factor on the gains that still converges at T.
 
-    ``direction`` defaults to the scenario's gains (c, k1, k2, sigma scaled together, iota fixed).
+    ``direction`` defaults to the scenario's gains; ``which`` names the gains the factor multiplies
+    (all of c, k1, k2, sigma by default, iota fixed), so a user can scale, say, only k2.
     """
     base = direction or system.gains
+    unknown = set(which) - set(GAIN_NAMES)
+    if unknown or not which:
+        raise ValueError(f"frontier gains must be a non-empty subset of {GAIN_NAMES}, got {which}")
     settings = SimulationSettings.from_scenario(system.scenario, t_end=system.schedule.T + system.schedule.t0,
                                                 segments=20, points_per_segment=5, rtol=1e-8, atol=1e-10,
                                                 max_num_steps=50000)
 
     def ok(factor: float) -> tuple[bool, str]:
         try:
-            res = simulate(system, settings, gains=base.scaled(factor))
+            res = simulate(system, settings, gains=base.scaled(factor, which))
         except ComputationError as exc:
             return False, exc.reason
         return converged(res, tol)
@@ -113,7 +120,7 @@ def frontier(system: NetworkedSystem, direction: Gains | None = None, *, tol: fl
             lo = mid
         if progress:
             progress()
-    return {"scale": hi, "bracket": [lo, hi], "trials": trials}
+    return {"scale": hi, "bracket": [lo, hi], "gains_scaled": list(which), "trials": trials}
 
 
 # ------------------------------------------------------------- report
@@ -153,7 +160,8 @@ class CertifyReport:
 
 
 def certify(system: NetworkedSystem, *, samples: int = 3000, starts: int = 6, radius: float = 10.0,
-            with_frontier: bool = True, progress: bool = False) -> CertifyReport:
+            with_frontier: bool = True, frontier_gains: tuple[str, ...] = GAIN_NAMES,
+            progress: bool = False) -> CertifyReport:
     """Run every check on a scenario's own gains (see the module docstring)."""
     pc = problem_constants(system)
     gains = system.gains
@@ -258,13 +266,13 @@ def certify(system: NetworkedSystem, *, samples: int = 3000, starts: int = 6, ra
         design = {"error": exc.reason}
     front = {"scale": None, "certified_over_frontier_log10": None}
     if with_frontier:
-        fr = frontier(system)
+        fr = frontier(system, which=tuple(frontier_gains))
         front.update(fr)
         if fr.get("scale") is not None and cert_gains is not None:
-            s = fr["scale"]
-            ratios = {"c": cert_gains.c / (s * gains.c), "k1": float(np.max(cert_gains.k1 / (s * gains.k1))),
-                      "k2": float(np.max(cert_gains.k2 / (s * gains.k2))),
-                      "sigma": float(np.max(cert_gains.sigma / (s * gains.sigma)))}
+            fg = gains.scaled(fr["scale"], tuple(frontier_gains))
+            ratios = {"c": cert_gains.c / fg.c, "k1": float(np.max(cert_gains.k1 / fg.k1)),
+                      "k2": float(np.max(cert_gains.k2 / fg.k2)),
+                      "sigma": float(np.max(cert_gains.sigma / fg.sigma))}
             front["ratios_log10"] = {k: math.log10(r) for k, r in ratios.items()}
             front["certified_over_frontier_log10"] = max(front["ratios_log10"].values())
     return CertifyReport(claims, traj, front, bool(v.certified), v, design, sim, slacks)

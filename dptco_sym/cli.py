@@ -172,8 +172,14 @@ def cmd_batch(args) -> int:
 def cmd_certify(args) -> int:
     from .certify import certify, write_report
 
+    from .certify import GAIN_NAMES
+
+    which = tuple(x.strip() for x in args.frontier_gains.split(",") if x.strip())
+    if not which or set(which) - set(GAIN_NAMES):
+        raise ScenarioError("<command line>", "--frontier-gains", f"a comma-separated subset of {', '.join(GAIN_NAMES)}",
+                            args.frontier_gains)
     system = _load(args.scenario)
-    report = certify(system, progress=not args.quiet and not args.json)
+    report = certify(system, frontier_gains=which, progress=not args.quiet and not args.json)
     if args.out:
         write_report(report, system, Path(args.out))
     if args.json:
@@ -247,6 +253,8 @@ def build_parser() -> argparse.ArgumentParser:
     c.add_argument("scenario")
     c.add_argument("--json", action="store_true")
     c.add_argument("--out")
+    c.add_argument("--frontier-gains", default="c,k1,k2,sigma",
+                   help="gains the frontier factor multiplies (default all: c,k1,k2,sigma)")
     c.add_argument("--quiet", action="store_true")
     c.set_defaults(func=cmd_certify)
     return p

@@ -42,6 +42,7 @@ class DesignSettings:
     iota: float | None = None  #: fix iota instead of optimising it (must exceed 2)
     k2_cap: float | None = None  #: upper bound on max_i k2^i (required for objective "c")
     tol: float = 1e-12
+    max_iter: int = 3000      #: Ipopt iteration limit
 
 
 @dataclass(frozen=True)
@@ -130,7 +131,7 @@ def design_gains(pc: ProblemConstants, settings: DesignSettings = DesignSettings
     solver = ca.nlpsol("dptco_design", "ipopt", {"x": x, "f": f, "g": g},
                        {"ipopt.print_level": 0, "ipopt.sb": "yes", "print_time": False,
                         "ipopt.tol": settings.tol, "ipopt.acceptable_tol": 1e-9,
-                        "ipopt.max_iter": 3000})
+                        "ipopt.max_iter": settings.max_iter})
     t_start = time.perf_counter()
     sol = solver(x0=x0, lbx=lbx, ubx=ubx, lbg=-np.inf, ubg=0.0)
     wall = time.perf_counter() - t_start

@@ -67,6 +67,24 @@ def symbolic_lyapunov(laplacian: np.ndarray, n: int, delta) -> SymbolicLyapunov:
     return SymbolicLyapunov(tuple(ew), tuple(evs), V1, V2, U, diff)
 
 
+def symbolic_W(model, N: int) -> tuple[sp.Expr, dict]:
+    """W(e~_s') = ||e~_s1||^2 + sum_i e~_s2^i' M^i(q^i) e~_s2^i + ||theta~||^2 (eq:W) for N copies of ``model``.
+
+    Returns the expression and its symbols (``e_s1``, ``e_s2``, ``theta_tilde``, ``q``, ``theta``)."""
+    n, p = model.n, model.p
+    e1 = sp.Matrix(sp.symbols(f"es1_0:{N * n}", real=True))
+    e2 = sp.Matrix(sp.symbols(f"es2_0:{N * n}", real=True))
+    tt = sp.Matrix(sp.symbols(f"tt0:{N * p}", real=True))
+    qs = [sp.Matrix(sp.symbols(f"q{i}_0:{n}", real=True)) for i in range(N)]
+    ths = [sp.Matrix(sp.symbols(f"theta{i}_0:{p}", real=True)) for i in range(N)]
+    W = (e1.T * e1)[0] + (tt.T * tt)[0]
+    for i in range(N):
+        Mi = model.M.subs(dict(zip(model.q, qs[i])) | dict(zip(model.theta, ths[i])), simultaneous=True)
+        blk = e2[i * n:(i + 1) * n, 0]
+        W += (blk.T * Mi * blk)[0]
+    return W, {"e_s1": e1, "e_s2": e2, "theta_tilde": tt, "q": qs, "theta": ths}
+
+
 # ------------------------------------------------------------------ numeric
 def pinv_block(laplacian: np.ndarray, n: int) -> np.ndarray:
     """R L~_r^-1 R' = 1 1'/N kron I_n + L^+ kron I_n."""

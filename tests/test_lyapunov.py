@@ -190,3 +190,31 @@ def test_certify_designed_gains_reports_the_dot_W_counterexample(tmp_path):
     assert set(by["dot_W"]["witness"]) >= {"e_s", "theta_tilde", "q"}
     report = (tmp_path / "rep" / "report.md").read_text()
     assert "| dot_W | eq:dot_W | **no** |" in report and "witness" in report
+
+
+def test_symbolic_W_matches_the_casadi_W(designed_path3):
+    from dptco_sym.lyapunov import symbolic_W
+
+    system, gains, lf = designed_path3
+    W, syms = symbolic_W(system.model, 3)
+    rng = np.random.default_rng(5)
+    e1, e2, tt = rng.normal(size=6), rng.normal(size=6), rng.normal(size=9)
+    q = rng.uniform(-3, 3, 6)
+    subs = dict(zip(syms["e_s1"], e1)) | dict(zip(syms["e_s2"], e2)) | dict(zip(syms["theta_tilde"], tt))
+    for i in range(3):
+        subs |= dict(zip(syms["q"][i], q[2 * i:2 * i + 2])) | dict(zip(syms["theta"][i], system.theta[i]))
+    X = np.concatenate([np.zeros(12), e1, e2, system.theta.ravel() - tt, [1.0], [0.0, 0.0]])
+    vals = dict(zip(lf.functions.name_out(), (float(v) for v in lf.functions(X, q))))
+    assert float(W.subs(subs)) == pytest.approx(vals["W"], rel=1e-12)
+
+
+def test_frontier_along_a_chosen_direction():
+    """Scaling only k2: the loop keeps converging far below the paper's k2 = 30 (the frontier in k2
+    alone lies below the common-factor frontier)."""
+    system = build_system(load_scenario(PATH3))
+    common = frontier(system, iterations=3)
+    only_k2 = frontier(system, which=("k2",), iterations=3)
+    assert only_k2["gains_scaled"] == ["k2"]
+    assert only_k2["scale"] is not None and only_k2["scale"] < common["scale"]
+    res = run_cli("certify", PATH3, "--frontier-gains", "k2,bogus")
+    assert res.returncode == 2 and "--frontier-gains" in res.stderr

@@ -1,6 +1,7 @@
 """Issue 3: constants, DC1-DC4, the small-gain certificate and gain design."""
 from __future__ import annotations
 
+import json
 import math
 import tomllib
 
@@ -238,3 +239,26 @@ def test_design_iota_not_above_two_exits_2(iota):
 def test_design_with_fixed_iota():
     doc = run_json("design", PAPER, "--json", "--iota", "3.0")
     assert doc["gains"]["iota"] == 3.0 and doc["verification"]["certified"]
+
+
+def test_failed_design_solve_raises_with_status_and_partial(paper_system):
+    from dptco_sym.errors import ComputationError
+
+    pc = problem_constants(paper_system)
+    with pytest.raises(ComputationError) as err:
+        design_gains(pc, DesignSettings(max_iter=1))
+    assert "Ipopt did not converge" in err.value.reason and "Maximum_Iterations_Exceeded" in err.value.reason
+    assert err.value.partial is not None and err.value.partial.solver["success"] is False
+
+
+def test_design_cli_failure_exits_1(monkeypatch, capsys):
+    import dptco_sym.design as design_mod
+    from dptco_sym import cli
+
+    real = design_mod.DesignSettings
+    monkeypatch.setattr(design_mod, "DesignSettings", lambda **kw: real(**{**kw, "max_iter": 1}))
+    code = cli.main(["design", str(PAPER), "--json"])
+    out = capsys.readouterr()
+    assert code == 1 and "Ipopt did not converge" in out.err
+    doc = json.loads(out.out)
+    assert doc["solver"]["success"] is False and "error" in doc
