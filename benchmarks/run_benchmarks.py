@@ -172,7 +172,7 @@ def bench_methods(quick: bool) -> dict:
 
 
 # ------------------------------------------------------------------ scaling
-def scaling_case(N: int, jit: bool, linear_solver: str) -> dict:
+def scaling_case(N: int, jit: bool, linear_solver: str, newton_scheme: str = "auto") -> dict:
     """One scaling case in this (fresh) process; prints JSON."""
     import resource
 
@@ -190,7 +190,8 @@ def scaling_case(N: int, jit: bool, linear_solver: str) -> dict:
     X = ca.SX.sym("X", cl.layout.n_scaled)
     J = ca.jacobian(cl.scaled(X), X)
     build = time.perf_counter() - t0
-    settings = SimulationSettings(t_end=system.schedule.T + 0.5, jit=jit, linear_solver=linear_solver)
+    settings = SimulationSettings(t_end=system.schedule.T + 0.5, jit=jit, linear_solver=linear_solver,
+                                  newton_scheme=newton_scheme)
     t0 = time.perf_counter()
     try:
         res = simulate(system, settings)
@@ -202,12 +203,13 @@ def scaling_case(N: int, jit: bool, linear_solver: str) -> dict:
     return {"N": N, "states": cl.layout.n_scaled, "jac_nnz": int(J.nnz()), "build_s": build, "integrate_s": wall,
             "nsteps": s["nsteps"], "closest_to_T": s["closest_to_T"], "error_at_T": s["error_at_T"],
             "scaled_error_max": s.get("scaled_error_max"), "failure": failure, "jit": jit,
-            "linear_solver": linear_solver,
+            "linear_solver": linear_solver, "newton_scheme": newton_scheme,
             "max_rss_MiB": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024}
 
 
-def _subprocess_case(N: int, jit: bool, ls: str) -> dict:
-    out = subprocess.run([sys.executable, __file__, "--case", str(N), "--jit", str(int(jit)), "--ls", ls],
+def _subprocess_case(N: int, jit: bool, ls: str, scheme: str = "auto") -> dict:
+    out = subprocess.run([sys.executable, __file__, "--case", str(N), "--jit", str(int(jit)), "--ls", ls,
+                          "--scheme", scheme],
                          capture_output=True, text=True, cwd=ROOT)
     if out.returncode != 0:
         return {"N": N, "failure": out.stderr.strip().splitlines()[-1] if out.stderr else "crashed"}
@@ -218,7 +220,7 @@ def bench_scaling(quick: bool) -> dict:
     Ns = [6, 26] if quick else [6, 26, 100, 200]
     rows = []
     for N in Ns:
-        r = _subprocess_case(N, False, "qr")
+        r = _subprocess_case(N, False, "qr", "auto")
         rows.append(r)
         print(f"  N = {N}: {r}", flush=True)
     ok = [r for r in rows if r.get("integrate_s") and r["N"] >= 26]
@@ -234,10 +236,10 @@ def bench_scaling(quick: bool) -> dict:
 def bench_solvers(quick: bool) -> dict:
     rows = []
     for N in ([26] if quick else [26, 52]):
-        for ls in ("qr", "csparse"):
-            r = _subprocess_case(N, False, ls)
+        for ls, scheme in (("qr", "direct"), ("csparse", "direct"), ("qr", "gmres")):
+            r = _subprocess_case(N, False, ls, scheme)
             rows.append(r)
-            print(f"  N = {N}, {ls}: {r.get('integrate_s')}", flush=True)
+            print(f"  N = {N}, {scheme}/{ls}: {r.get('integrate_s')}", flush=True)
     return {"rows": rows}
 
 
@@ -326,7 +328,9 @@ def write_markdown(results: dict) -> None:
         L.append("")
     if "scaling" in results:
         r = results["scaling"]
-        L += ["## Scaling over N (random 4-regular graphs, scaled method, qr)", "",
+        L += ["## Scaling over N (random 4-regular graphs, scaled method, newton_scheme auto)", "",
+              "auto: direct sparse QR below 200 states (N = 6), matrix-free GMRES with AD Jacobian-vector "
+              "products from there (N >= 26).", "",
               "Seeded random 4-regular graphs, the paper's gains and objective without formation, initial positions "
               "uniform in [-3, 3]^2 (seeded), theta_hat(t0) = [2, 2, 2], run to T - 1e-9 and 0.5 s beyond.", "",
               "| N | states | Jacobian nnz | build [s] | integration [s] | steps | per step [us] | peak RSS [MiB] | error at T |",
@@ -343,14 +347,17 @@ def write_markdown(results: dict) -> None:
             L += ["", f"Fitted exponent of the integration time between N = {f['range'][0]} and {f['range'][1]}: "
                   f"**N^{f['exponent_integration']:.2f}** (per step: N^{f['exponent_per_step']:.2f}).", ""]
     if "solvers" in results:
-        L += ["## Linear solvers for CVODES' Newton systems", "",
-              "| N | linear_solver | integration [s] | steps |", "|---|---|---|---|"]
+        L += ["## Newton solves: direct factorisation against matrix-free GMRES", "",
+              "| N | newton_scheme | linear_solver | integration [s] | steps | per step [us] |", "|---|---|---|---|---|---|"]
         for row in results["solvers"]["rows"]:
-            L.append(f"| {row['N']} | {row.get('linear_solver')} | {row.get('integrate_s', float('nan')):.1f} | "
-                     f"{row.get('nsteps')} |")
-        L += ["", "`lapacklu` (dense) was 8x slower than `csparse` at N = 26 in a probe; `ma27` is not shipped with "
-              "the CasADi wheel. The matrix-free schemes (`newton_scheme` gmres/bcgstab/tfqmr) still assemble "
-              "the Jacobian as preconditioner and were not faster.", ""]
+            per = 1e6 * row["integrate_s"] / row["nsteps"] if row.get("integrate_s") else float("nan")
+            L.append(f"| {row['N']} | {row.get('newton_scheme')} | {row.get('linear_solver')} | "
+                     f"{row.get('integrate_s', float('nan')):.1f} | {row.get('nsteps')} | {per:.0f} |")
+        L += ["", "Random regular graphs are expanders: any sparse factorisation of the Newton matrix fills in "
+              "(no small separators), so its cost per step grows superlinearly in N whatever the ordering. "
+              "GMRES without preconditioner needs only AD Jacobian-vector products and its cost per step is "
+              "linear in N. `lapacklu` (dense) was 8x slower than `csparse` at N = 26 in a probe; `ma27` is not "
+              "shipped with the CasADi wheel.", ""]
     if "cycles" in results:
         r = results["cycles"]
         L += ["## Cycle graphs C_N with the paper's gains", "",
@@ -380,9 +387,10 @@ def main() -> int:
     ap.add_argument("--case", type=int)
     ap.add_argument("--jit", type=int, default=0)
     ap.add_argument("--ls", default="qr")
+    ap.add_argument("--scheme", default="auto")
     args = ap.parse_args()
     if args.case:
-        print(json.dumps(scaling_case(args.case, bool(args.jit), args.ls)))
+        print(json.dumps(scaling_case(args.case, bool(args.jit), args.ls, args.scheme)))
         return 0
     results = json.loads(RESULTS.read_text()) if RESULTS.exists() else {}
     results["machine"] = machine()

@@ -11,7 +11,6 @@ it finished; a failed run is recorded with its reason and does not sink the batc
 from __future__ import annotations
 
 import copy
-import json
 import os
 import time
 from concurrent.futures import Executor, ProcessPoolExecutor, as_completed
@@ -19,6 +18,8 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 import numpy as np
+
+from .jsonio import dumps
 
 VARIATIONS = ("initial", "theta", "gains", "none")
 
@@ -130,7 +131,7 @@ def run_batch(runs: list[BatchRun], executor: Executor | None = None, workers: i
                 doc = {"index": r.index, "label": r.label, "ok": False, "error": f"executor: {exc}", "summary": None}
             results.append(doc)
             if sink:
-                sink.write(json.dumps(doc, allow_nan=False) + "\n")
+                sink.write(dumps(doc, indent=None) + "\n")
                 sink.flush()
             if bar:
                 bar.update()

@@ -25,6 +25,7 @@ import numpy as np
 from .closed_loop import ClosedLoop
 from .design import DesignSettings, design_gains
 from .errors import ComputationError
+from .jsonio import dumps
 from .lyapunov import (LyapunovConstants, LyapunovFunctions, U_matrix, falsify, reachable_basis,
                        symbolic_lyapunov)
 from .simulate import SimulationResult, SimulationSettings, simulate
@@ -293,7 +294,7 @@ def write_report(report: CertifyReport, system: NetworkedSystem, out: Path) -> P
     if report.sim is not None:
         report.sim.plot(out)
         figs += ["gradient.png", "formation.png"]
-    (out / "certify.json").write_text(json.dumps(report.to_dict(), indent=2, allow_nan=False) + "\n")
+    (out / "certify.json").write_text(dumps(report.to_dict()) + "\n")
     sc = system.scenario
     lines = [f"# Certification report: {sc.name}", "",
              f"Scenario `{sc.path}`: N = {system.N}, model `{sc.model.kind}`, schedule `{sc.schedule.kind}`, "

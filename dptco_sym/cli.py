@@ -21,7 +21,9 @@ def _load(path: str):
 
 
 def _print_json(doc) -> None:
-    sys.stdout.write(json.dumps(doc, indent=2, allow_nan=False) + "\n")
+    from .jsonio import dumps
+
+    sys.stdout.write(dumps(doc) + "\n")
 
 
 # ------------------------------------------------------------------ verbs
@@ -115,7 +117,8 @@ def cmd_simulate(args) -> int:
     settings = SimulationSettings.from_scenario(system.scenario, method=args.method,
                                                 physical_stop=args.stop_distance, progress=not args.quiet,
                                                 rk4_step=args.h, max_num_steps=args.max_steps,
-                                                jit=args.jit or None, linear_solver=args.linear_solver)
+                                                jit=args.jit or None, linear_solver=args.linear_solver,
+                                                newton_scheme=args.newton_scheme)
     out = Path(args.out)
     try:
         result = simulate(system, settings, t_eval=t_eval)
@@ -229,6 +232,8 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--jit", action="store_true",
                    help="compile the vector field and its Jacobian to C (cached by expression hash)")
     s.add_argument("--linear-solver", help="CasADi linear solver for CVODES' Newton systems (default qr)")
+    s.add_argument("--newton-scheme", choices=["auto", "direct", "gmres", "bcgstab", "tfqmr"],
+                   help="direct factorisation or matrix-free Krylov (default auto: direct below 200 states)")
     s.add_argument("--quiet", action="store_true", help="no progress bar")
     s.set_defaults(func=cmd_simulate)
 

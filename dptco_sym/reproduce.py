@@ -6,13 +6,13 @@ the figures, the trajectory and a short summary.
 """
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 import numpy as np
 
 from .design import DesignSettings, design_gains
 from .errors import ComputationError
+from .jsonio import dumps
 from .scenario import builtin_scenario_path, load_scenario
 from .simulate import SimulationSettings, simulate, write_outputs
 from .system import build_system
@@ -43,8 +43,8 @@ def reproduce(out: Path, progress: bool = True) -> int:
           f"k2 = {g.k2.max():.4g}, sigma = {g.sigma[0]:.4g}")
     print(f"         the paper's k2 = {sc.gains.k2[0]:g} is {np.log10(g.k2.max() / sc.gains.k2[0]):.1f} "
           "orders of magnitude below the certified design")
-    (out / "verify.json").write_text(json.dumps(v.to_dict(), indent=2) + "\n")
-    (out / "design.json").write_text(json.dumps(d.to_dict(), indent=2) + "\n")
+    (out / "verify.json").write_text(dumps(v.to_dict()) + "\n")
+    (out / "design.json").write_text(dumps(d.to_dict()) + "\n")
 
     settings = SimulationSettings.from_scenario(sc, progress=progress)
     try:

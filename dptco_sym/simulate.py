@@ -25,7 +25,6 @@ A failed integration raises :class:`~dptco_sym.errors.ComputationError` whose
 """
 from __future__ import annotations
 
-import json
 import math
 import sys
 import time
@@ -37,6 +36,7 @@ import numpy as np
 
 from .closed_loop import ClosedLoop
 from .errors import ComputationError
+from .jsonio import dumps
 from .system import Gains, NetworkedSystem
 
 METHODS = ("scaled", "physical", "rk4")
@@ -60,7 +60,10 @@ class SimulationSettings:
     max_num_steps: int = 200000     #: CVODES steps allowed per segment
     linear_solver: str = "qr"       #: CasADi sparse linear solver for the Newton systems (qr scales
                                     #: linearly in N here; csparse quadratically, see docs/benchmarks.md)
-    newton_scheme: str = "direct"   #: direct (sparse LU) | gmres | bcgstab | tfqmr (matrix-free, AD products)
+    newton_scheme: str = "auto"     #: auto | direct (sparse factorisation) | gmres | bcgstab | tfqmr
+                                    #: (matrix-free, AD Jacobian-vector products). auto: direct below
+                                    #: KRYLOV_FROM states, gmres from there (direct factors fill on
+                                    #: expander-like graphs, see docs/numerics.md)
     progress: bool = False          #: tqdm progress bar on stderr (shown after 2 s)
     jit: bool = False               #: compile the vector field to C (cached by expression hash)
 
@@ -168,11 +171,20 @@ def _progress(total: int, enabled: bool, desc: str):
     return tqdm(total=total, desc=desc, unit="seg", delay=2.0, file=sys.stderr, leave=False)
 
 
-def _cvodes_options(settings: SimulationSettings) -> dict:
+KRYLOV_FROM = 200  #: state count from which newton_scheme "auto" uses matrix-free GMRES
+
+
+def _cvodes_options(settings: SimulationSettings, n_states: int) -> dict:
+    scheme = settings.newton_scheme
+    if scheme == "auto":
+        scheme = "direct" if n_states < KRYLOV_FROM else "gmres"
     opts = {"abstol": settings.atol, "reltol": settings.rtol, "max_num_steps": settings.max_num_steps,
-            "newton_scheme": settings.newton_scheme, "disable_internal_warnings": True}
-    if settings.newton_scheme == "direct":
+            "newton_scheme": scheme, "disable_internal_warnings": True}
+    if scheme == "direct":
         opts["linear_solver"] = settings.linear_solver
+    else:  # matrix-free Krylov: AD Jacobian-vector products, no factorisation
+        opts["use_preconditioner"] = False
+        opts["max_krylov"] = 50
     return opts
 
 
@@ -187,7 +199,7 @@ def _cvodes(name: str, rhs_expr, x, p, settings: SimulationSettings, grid: np.nd
         dae = {"x": x, "p": p, "ode": rhs_expr}
         if t is not None:
             dae["t"] = t
-    return ca.integrator(name, "cvodes", dae, 0.0, list(grid), _cvodes_options(settings))
+    return ca.integrator(name, "cvodes", dae, 0.0, list(grid), _cvodes_options(settings, x.numel()))
 
 
 def _accumulate(stats: dict, new: dict) -> None:
@@ -507,6 +519,6 @@ def write_outputs(result: SimulationResult, out: Path) -> None:
                         qdot=result.qdot, tau=result.tau, theta_hat=result.theta_hat,
                         ybar_error=result.ybar_error, global_gradient=result.global_gradient,
                         z_star=result.z_star, pre_T=result.pre_T, **extra)
-    (out / "summary.json").write_text(json.dumps(result.summary(), indent=2, allow_nan=False) + "\n")
+    (out / "summary.json").write_text(dumps(result.summary()) + "\n")
     if len(result.t) > 1:
         result.plot(out)

@@ -106,3 +106,10 @@ def test_batch_cli_processes(tmp_path):
     assert "2 of 2 runs succeeded" in res.stdout
     docs = [json.loads(x) for x in (tmp_path / "results.jsonl").read_text().splitlines()]
     assert len(docs) == 2 and all(d["ok"] for d in docs)
+
+
+def test_json_outputs_never_contain_nan():
+    from dptco_sym.jsonio import dumps
+
+    text = dumps({"a": float("nan"), "b": [np.float64(np.inf), 1.0], "c": np.array([1, 2]), "d": np.bool_(True)})
+    assert json.loads(text) == {"a": None, "b": [None, 1.0], "c": [1, 2], "d": True}
