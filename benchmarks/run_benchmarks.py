@@ -216,8 +216,11 @@ def _subprocess_case(N: int, jit: bool, ls: str, scheme: str = "auto") -> dict:
     return json.loads(out.stdout.strip().splitlines()[-1])
 
 
+SCALING_NS = [6, 26, 100, 200]
+
+
 def bench_scaling(quick: bool) -> dict:
-    Ns = [6, 26] if quick else [6, 26, 100, 200]
+    Ns = [6, 26] if quick else SCALING_NS
     rows = []
     for N in Ns:
         r = _subprocess_case(N, False, "qr", "auto")
@@ -388,10 +391,13 @@ def main() -> int:
     ap.add_argument("--jit", type=int, default=0)
     ap.add_argument("--ls", default="qr")
     ap.add_argument("--scheme", default="auto")
+    ap.add_argument("--ns", type=lambda t: [int(x) for x in t.split(",")], help="network sizes for 'scaling'")
     args = ap.parse_args()
     if args.case:
         print(json.dumps(scaling_case(args.case, bool(args.jit), args.ls, args.scheme)))
         return 0
+    if args.ns:
+        SCALING_NS[:] = args.ns
     results = json.loads(RESULTS.read_text()) if RESULTS.exists() else {}
     results["machine"] = machine()
     sections = args.only or ["methods", "scaling", "solvers", "cycles", "batch"]

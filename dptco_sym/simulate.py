@@ -58,6 +58,7 @@ class SimulationSettings:
     points_per_segment: int = 20    #: output points per segment
     post_points: int = 100          #: output points after T
     max_num_steps: int = 200000     #: CVODES steps allowed per segment
+    krylov_max_step: float | None = 0.005  #: step cap in the integration variable with Krylov Newton solves
     linear_solver: str = "qr"       #: CasADi sparse linear solver for the Newton systems (qr scales
                                     #: linearly in N here; csparse quadratically, see docs/benchmarks.md)
     newton_scheme: str = "auto"     #: auto | direct (sparse factorisation) | gmres | bcgstab | tfqmr
@@ -185,6 +186,10 @@ def _cvodes_options(settings: SimulationSettings, n_states: int) -> dict:
     else:  # matrix-free Krylov: AD Jacobian-vector products, no factorisation
         opts["use_preconditioner"] = False
         opts["max_krylov"] = 50
+        if settings.krylov_max_step:
+            # unpreconditioned GMRES needs h * |lambda| moderate; the scaled loop's fastest modes are
+            # O(k2 / k_mlow), so the step is capped (cheap steps) rather than letting GMRES stall
+            opts["max_step_size"] = settings.krylov_max_step
     return opts
 
 
