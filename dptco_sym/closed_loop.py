@@ -108,8 +108,8 @@ class ClosedLoop:
         return -k2 * mu * s - ca.mtimes(Om, thi), Om, s
 
     @cached_property
-    def physical(self) -> ca.Function:
-        """f(t, x) -> xdot on [t0, T + t0) (eq:dot_varpi)-(eq:dot_hat_theta)."""
+    def _physical_functions(self) -> tuple[ca.Function, ca.Function]:
+        """The vector field f(t, x) and the torques tau(t, x) = pi (eq:pi^i), built together."""
         L, g = self.layout, self.gains
         N, n, p = L.N, L.n, L.p
         t = ca.SX.sym("t")
@@ -120,7 +120,7 @@ class ClosedLoop:
         mu_t = mu_dot / mu
         ybar = ca.vertcat(*[_agent(q, i, n) - ca.DM(self.offsets[i]) for i in range(N)])
         chi = self._laplacian_times(ybar, n)
-        d_varpi, d_v, d_q, d_qd, d_th = [], [], [], [], []
+        d_varpi, d_v, d_q, d_qd, d_th, taus = [], [], [], [], [], []
         for i in range(N):
             qi, qdi, thi = _agent(q, i, n), _agent(qd, i, n), _agent(th, i, p)
             yb = _agent(ybar, i, n)
@@ -129,6 +129,7 @@ class ClosedLoop:
             d_v.append(g.c * mu * chi[i])
             e_y = yb - _agent(varpi, i, n)
             tau, Om, s = self._controller(i, mu, mu_t, qi, qdi, e_y, thi)
+            taus.append(tau)
             th_true = ca.DM(self.system.theta[i])
             Mi = self._M(qi, th_true)
             Ci = self._C(qi, qdi, th_true)
@@ -136,25 +137,18 @@ class ClosedLoop:
             d_qd.append(ca.solve(Mi, tau - ca.mtimes(Ci, qdi)))
             d_th.append(2 * mu ** (2 * g.iota - 2) * ca.mtimes(Om.T, s) - g.sigma[i] * mu * thi)
         rhs = ca.vertcat(*(d_varpi + d_v + d_q + d_qd + d_th))
-        return ca.Function("physical_rhs", [t, x], [rhs], ["t", "x"], ["xdot"])
+        return (ca.Function("physical_rhs", [t, x], [rhs], ["t", "x"], ["xdot"]),
+                ca.Function("physical_tau", [t, x], [ca.vertcat(*taus)], ["t", "x"], ["tau"]))
 
-    @cached_property
+    @property
+    def physical(self) -> ca.Function:
+        """f(t, x) -> xdot on [t0, T + t0) (eq:dot_varpi)-(eq:dot_hat_theta)."""
+        return self._physical_functions[0]
+
+    @property
     def physical_tau(self) -> ca.Function:
         """tau(t, x) = pi (eq:pi^i), all agents stacked."""
-        L, g = self.layout, self.gains
-        N, n, p = L.N, L.n, L.p
-        t = ca.SX.sym("t")
-        x = ca.SX.sym("x", L.n_physical)
-        sl = L.physical_slices()
-        varpi, q, qd, th = (x[sl[k]] for k in ("varpi", "q", "qdot", "theta_hat"))
-        mu, mu_dot = self.system.schedule.casadi_mu_of_t(t)
-        mu_t = mu_dot / mu
-        taus = []
-        for i in range(N):
-            qi, qdi, thi = _agent(q, i, n), _agent(qd, i, n), _agent(th, i, p)
-            e_y = qi - ca.DM(self.offsets[i]) - _agent(varpi, i, n)
-            taus.append(self._controller(i, mu, mu_t, qi, qdi, e_y, thi)[0])
-        return ca.Function("physical_tau", [t, x], [ca.vertcat(*taus)], ["t", "x"], ["tau"])
+        return self._physical_functions[1]
 
     # -------------------------------------------------------- scaled
     def _scaled_rhs(self, X, q_given=None):

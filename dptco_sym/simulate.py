@@ -339,11 +339,16 @@ def _physical_arrays(cl: ClosedLoop, t: np.ndarray, xs: np.ndarray) -> dict:
                 ybar_error=q - cl.offsets[None] - cl.z_star[None, None, :])
 
 
-def _run_physical(cl: ClosedLoop, settings: SimulationSettings, t_eval_pre) -> dict:
+def _physical_segments(cl: ClosedLoop, settings: SimulationSettings, t_eval_pre):
+    """(T + t0, segment boundaries in t up to T + t0 - physical_stop) for the physical-time methods."""
     sch = cl.system.schedule
     T_end = sch.T + sch.t0
-    t_stop = T_end - settings.physical_stop
-    bounds = _segments(sch.t0, t_stop, t_eval_pre, settings.segments, geometric_in=T_end)
+    return T_end, _segments(sch.t0, T_end - settings.physical_stop, t_eval_pre, settings.segments,
+                            geometric_in=T_end)
+
+
+def _run_physical(cl: ClosedLoop, settings: SimulationSettings, t_eval_pre) -> dict:
+    T_end, bounds = _physical_segments(cl, settings, t_eval_pre)
     K = settings.points_per_segment
     xs_sym = ca.SX.sym("x", cl.layout.n_physical)
     par = ca.SX.sym("par", 2)  # segment start, length
@@ -375,9 +380,7 @@ def _rk4_functions(cl: ClosedLoop, chunk: int):
 
 def _run_rk4(cl: ClosedLoop, settings: SimulationSettings, t_eval_pre) -> dict:
     sch = cl.system.schedule
-    T_end = sch.T + sch.t0
-    t_stop = T_end - settings.physical_stop
-    bounds = _segments(sch.t0, t_stop, t_eval_pre, settings.segments, geometric_in=T_end)
+    T_end, bounds = _physical_segments(cl, settings, t_eval_pre)
     K = settings.points_per_segment
     chunk = 1000
     step, many = _rk4_functions(cl, chunk)

@@ -127,7 +127,7 @@ def test_integrator_never_steps_past_its_stop(paper_system):
         def physical(self):
             t = ca.SX.sym("t")
             x = ca.SX.sym("x", self.layout.n_physical)
-            inner = ClosedLoop.physical.func(self)
+            inner = ClosedLoop.physical.fget(self)
             stop = 2.0 - 0.5
             return ca.Function("g", [t, x], [ca.if_else(t > stop, np.nan, inner(t, x))])
     cl = Guarded(paper_system)
