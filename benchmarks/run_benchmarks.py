@@ -258,6 +258,7 @@ def bench_cycles(quick: bool) -> dict:
 
     rows = []
     Ns = [6, 10, 16] if quick else [6, 8, 10, 12, 14, 16, 20, 24, 32, 40, 48]
+    misses = 0
     for N in Ns:
         d = paper_doc()
         d["network"] = {"n_agents": N, "graph": "cycle"}
@@ -268,12 +269,16 @@ def bench_cycles(quick: bool) -> dict:
         c_min = 4 * 2.44 * pc.b_tilde * (1 + pc.delta_bar)
         c_design = design_gains(pc).gains.c
         t0 = time.perf_counter()
-        try:
-            res = simulate(system, SimulationSettings(t_end=2.0, rtol=1e-8, atol=1e-10, max_num_steps=100000))
-            ok, why = converged(res)
-            emax = res.summary().get("scaled_error_max")
-        except ComputationError as exc:
-            ok, why, emax = False, exc.reason, None
+        if misses >= 3:  # three consecutive unbounded cycles: larger N (smaller lambda_2) is not simulated
+            ok, why, emax = False, "not simulated (the three previous cycles were already unbounded)", None
+        else:
+            try:
+                res = simulate(system, SimulationSettings(t_end=2.0, rtol=1e-8, atol=1e-10, max_num_steps=30000))
+                ok, why = converged(res)
+                emax = res.summary().get("scaled_error_max")
+            except ComputationError as exc:
+                ok, why, emax = False, exc.reason, None
+            misses = 0 if ok else misses + 1
         rows.append({"N": N, "lambda_2": pc.lambda_2, "c_min_DC2": c_min, "c_design": c_design,
                      "converged": ok, "why": why, "scaled_error_max": emax, "wall_s": time.perf_counter() - t0})
         print(f"  C_{N}: lambda_2 {pc.lambda_2:.4g}, c_min {c_min:.4g}, c_design {c_design:.4g}, {why}", flush=True)

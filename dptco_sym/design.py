@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import math
 import time
+from fractions import Fraction
 from dataclasses import dataclass
 
 import casadi as ca
@@ -123,9 +124,10 @@ def design_gains(pc: ProblemConstants, settings: DesignSettings = DesignSettings
     iota0 = settings.iota if settings.iota is not None else 2 * (1 + m) * 1.001
     cs0 = closed_form_c_star(pc, iota0)
     start = _gains_at_bounds(pc, cs0, iota0, 1.01 * (1 + m))
+    b1, b2, bs = _starred_bounds(pc, cs0, iota0)   # starred values directly: no k2 - k1^2 ... cancellation
+    f0 = 1.01 * (1 + m)
     x0 = [math.log(cs0)] + ([math.log(iota0)] if settings.iota is None else []) \
-        + list(np.log(start.k1 - bt * iota0 - 1)) \
-        + list(np.log(start.k2 - start.k1**2 * pc.k_m_bar**2 / 2 - 0.5)) + list(np.log(start.sigma))
+        + [math.log(f0 * b1)] * N + list(np.log(f0 * b2)) + [math.log(f0 * bs)] * N
     x0.append(float(np.log({"k2": start.k2, "k1": start.k1, "sigma": start.sigma}.get(
         settings.objective, start.k2).max())))
     solver = ca.nlpsol("dptco_design", "ipopt", {"x": x, "f": f, "g": g},
@@ -144,12 +146,11 @@ def design_gains(pc: ProblemConstants, settings: DesignSettings = DesignSettings
     k2s_v = np.exp(xs[pos + N:pos + 2 * N])
     sg_v = np.exp(xs[pos + 2 * N:pos + 3 * N])
     # polish: Ipopt meets bounds to its tolerance only; lift any gain below its margin bound
-    floor = _gains_at_bounds(pc, c_star_v, iota_v, 1 + m)
-    k1s_v = np.maximum(k1s_v, floor.k1 - bt * iota_v - 1)
+    b1, b2, bs = _starred_bounds(pc, c_star_v, iota_v)
+    k1s_v = np.maximum(k1s_v, (1 + m) * b1)
     k1_v = k1s_v + bt * iota_v + 1
-    k2s_floor = (floor.k2 - floor.k1**2 * pc.k_m_bar**2 / 2 - 0.5)
-    k2_v = np.maximum(k2s_v, k2s_floor) + k1_v**2 * pc.k_m_bar**2 / 2 + 0.5
-    sg_v = np.maximum(sg_v, floor.sigma)
+    k2_v = _k2_rounded_up(k1_v, np.maximum(k2s_v, (1 + m) * b2), pc.k_m_bar)
+    sg_v = np.maximum(sg_v, (1 + m) * bs)
     gains = Gains(pc.c_of(c_star_v, iota_v), iota_v, k1_v, k2_v, sg_v)
     report = {"status": stats["return_status"], "success": bool(stats["success"]),
               "iterations": int(stats.get("iter_count", -1)), "objective": settings.objective,
@@ -167,13 +168,32 @@ def design_gains(pc: ProblemConstants, settings: DesignSettings = DesignSettings
     return result
 
 
-def _gains_at_bounds(pc: ProblemConstants, c_star: float, iota: float, factor: float) -> Gains:
-    """Gains sitting at ``factor`` times the DC3/DC4 bounds for given (c*, iota)."""
+def _k2_rounded_up(k1, k2_star, k_m_bar) -> np.ndarray:
+    """k2 = k2* + k1^2 k_mbar^2 / 2 + 1/2 (eq:k-1), rounded up to the next float where needed so
+    that the float k2 carries at least k2* exactly (checked by verify.k2_star_exact)."""
+    out = []
+    for a, s_, mb in zip(k1, k2_star, k_m_bar):
+        fa, fm = Fraction(float(a)), Fraction(float(mb))
+        exact = Fraction(float(s_)) + fa * fa * fm * fm / 2 + Fraction(1, 2)
+        v = float(exact)
+        while Fraction(v) < exact:
+            v = math.nextafter(v, math.inf)
+        out.append(v)
+    return np.array(out)
+
+
+def _starred_bounds(pc: ProblemConstants, c_star: float, iota: float):
+    """The DC3/DC4 lower bounds for given (c*, iota): (k1* bound, k2^{i,*} bounds, sigma bound)."""
     c = pc.c_of(c_star, iota)
     cD, cs = pc.c_Delta(c), pc.c_s(c)
     Q = cD * cs / (c_star * pc.delta_low)
+    return cs * (cD / (c_star * pc.delta_low) + 1) / 2, Q * pc.k_m_bar / 2, max(pc.b_tilde, Q)
+
+
+def _gains_at_bounds(pc: ProblemConstants, c_star: float, iota: float, factor: float) -> Gains:
+    """Gains sitting at ``factor`` times the DC3/DC4 bounds for given (c*, iota)."""
+    b1, b2, bs = _starred_bounds(pc, c_star, iota)
     N = len(pc.k_m_bar)
-    k1 = np.full(N, factor * cs * (cD / (c_star * pc.delta_low) + 1) / 2 + pc.b_tilde * iota + 1)
-    k2 = factor * Q * pc.k_m_bar / 2 + k1**2 * pc.k_m_bar**2 / 2 + 0.5
-    sigma = np.full(N, factor * max(pc.b_tilde, Q))
-    return Gains(c, iota, k1, k2, sigma)
+    k1 = np.full(N, factor * b1 + pc.b_tilde * iota + 1)
+    k2 = factor * b2 + k1**2 * pc.k_m_bar**2 / 2 + 0.5
+    return Gains(pc.c_of(c_star, iota), iota, k1, k2, np.full(N, factor * bs))

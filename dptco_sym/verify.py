@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from fractions import Fraction
 
 import numpy as np
 
@@ -74,6 +75,18 @@ class ProblemConstants:
         return 4 * c**2 * self.B
 
 
+def k2_star_exact(k1, k2, k_m_bar) -> np.ndarray:
+    """k2^{i,*} = k2^i - (k1^i)^2 (k_mbar^i)^2 / 2 - 1/2 (eq:k-1) in exact rational arithmetic.
+
+    For long cycles k2 ~ 1e37 while k2* ~ 1e19: in floating point the subtraction returns rounding
+    noise, so DC4 is checked on the exact values of the given floats."""
+    out = []
+    for a, b, m in zip(np.atleast_1d(k1), np.atleast_1d(k2), np.atleast_1d(k_m_bar)):
+        fa, fm = Fraction(float(a)), Fraction(float(m))
+        out.append(float(Fraction(float(b)) - fa * fa * fm * fm / 2 - Fraction(1, 2)))
+    return np.array(out)
+
+
 def problem_constants(system: NetworkedSystem) -> ProblemConstants:
     sch = system.schedule
     return ProblemConstants(
@@ -122,7 +135,7 @@ def verify_gains(pc: ProblemConstants, g: Gains) -> Verification:
     cD, cs = pc.c_Delta(g.c), pc.c_s(g.c)
     dl = pc.delta_low
     k1_star = g.k1 - bt * g.iota - 1.0
-    k2_star = g.k2 - g.k1**2 * pc.k_m_bar**2 / 2.0 - 0.5
+    k2_star = k2_star_exact(g.k1, g.k2, pc.k_m_bar)
     constants = {
         "lambda_2": pc.lambda_2, "lambda_N": pc.lambda_N, "rho_c": pc.rho_c, "varrho_c": pc.varrho_c,
         "b": pc.b, "b_prime": pc.b_prime, "b_tilde": bt,

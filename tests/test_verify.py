@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import json
 import math
+from fractions import Fraction
 import tomllib
 
 import numpy as np
@@ -53,7 +54,9 @@ def recheck(const: dict, gains: dict, k_m_bar: np.ndarray) -> dict:
     cD = c * (v**2 * delta / (2 * r) + lN**2 * delta / (2 * l2) + 2 * delta**2 + v**2 / (2 * r) + 2 * v**2)
     cs = 4 * c**2 * (2 * lN + v + 1) ** 2
     k1s = k1 - bt * iota - 1
-    k2s = k2 - 0.5 * k1**2 * k_m_bar**2 - 0.5
+    # exact rationals: for long cycles k2 ~ 1e37 and k2* ~ 1e19, below k2's float resolution
+    k2s = np.array([float(Fraction(b) - Fraction(a) ** 2 * Fraction(m) ** 2 / 2 - Fraction(1, 2))
+                    for a, b, m in zip(k1.tolist(), k2.tolist(), k_m_bar.tolist())])
     out = {"DC1": iota > 2, "DC2": cstar > 0,
            "DC3": sigma.min() > max(bt, cD * cs / (cstar * dlow)),
            "DC4": k1s.min() > cs * (cD / (cstar * dlow) + 1) / 2 and bool(np.all(k2s > cD * cs * k_m_bar / (2 * cstar * dlow)))}
@@ -262,3 +265,15 @@ def test_design_cli_failure_exits_1(monkeypatch, capsys):
     assert code == 1 and "Ipopt did not converge" in out.err
     doc = json.loads(out.out)
     assert doc["solver"]["success"] is False and "error" in doc
+
+
+def test_design_on_a_long_cycle_where_gains_reach_1e20(tmp_path):
+    """C_48: lambda_2 ~ 0.017, k1 ~ 1e12; the starred gains must not be recovered by subtraction."""
+    def edit(d):
+        d["network"] = {"n_agents": 48, "graph": "cycle"}
+        d["objective"]["formation"] = "polygon"
+        d["initial"]["y"] = [[float(i % 5), float(i % 7)] for i in range(48)]
+    doc = run_json("design", variant(tmp_path, edit), "--json")
+    assert doc["verification"]["certified"] and max(doc["gains"]["k2"]) > 1e20
+    const = doc["verification"]["constants"]
+    assert all(recheck(const, doc["gains"], np.array(const["k_m_bar"]))[k] for k in ("DC1", "DC2", "DC3", "DC4"))
