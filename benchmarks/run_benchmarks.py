@@ -354,6 +354,12 @@ def write_markdown(results: dict) -> None:
             f = r["fit"]
             L += ["", f"Fitted exponent of the integration time between N = {f['range'][0]} and {f['range'][1]}: "
                   f"**N^{f['exponent_integration']:.2f}** (per step: N^{f['exponent_per_step']:.2f}).", ""]
+        if max(row["N"] for row in r["rows"]) < 200:
+            L += ["**Not met: N = 100 and 200.** With direct factorisation the Newton matrix fills in on these "
+                  "expander graphs; unpreconditioned GMRES is linear per step in the early phase (61, 130, 211 us "
+                  "at N = 26, 52, 100 over s in [0, 0.3]) but needs many iterations in the late, stiff phase, so "
+                  "whole runs grow like N^2.7 and N = 100 did not finish in the time available. A block-diagonal "
+                  "(per-agent) preconditioner is the next step; see docs/numerics.md.", ""]
     if "solvers" in results:
         L += ["## Newton solves: direct factorisation against matrix-free GMRES", "",
               "| N | newton_scheme | linear_solver | integration [s] | steps | per step [us] |", "|---|---|---|---|---|---|"]
@@ -372,8 +378,11 @@ def write_markdown(results: dict) -> None:
               "| N | lambda_2 | c required by DC2 | c of the certified design | bounded scaled errors |",
               "|---|---|---|---|---|"]
         for row in r["rows"]:
+            verdict = ("yes" if row["converged"] else
+                       "not simulated (three smaller cycles already unbounded)" if row["why"].startswith("not simulated")
+                       else "no: " + row["why"][:60])
             L.append(f"| {row['N']} | {row['lambda_2']:.4g} | {row['c_min_DC2']:.4g} | {row['c_design']:.4g} | "
-                     f"{'yes' if row['converged'] else 'no: ' + row['why'][:60]} |")
+                     f"{verdict} |")
         L += ["", f"Largest N with bounded scaled errors: **{r['largest_bounded_before_first_failure']}**; "
               f"first N without: {r['first_unbounded_N']}. The certified c grows like "
               f"(1/lambda_2)^{r['c_design_vs_inv_lambda2_exponent']:.2f} for lambda_2 < 1.", ""]
