@@ -16,9 +16,7 @@ Needs the 'bench' extra (networkx for the random regular graphs).
 from __future__ import annotations
 
 import argparse
-import copy
 import json
-import math
 import os
 import platform
 import subprocess

@@ -423,7 +423,7 @@ class ELModel:
             "#include <math.h>",
             "",
             f"void {function_name}(const double *q, const double *qdot, const double *x1,",
-            f"                     const double *x2, double *Omega)",
+            "                     const double *x2, double *Omega)",
             "{",
         ]
         for sym, e in subs:
@@ -517,7 +517,6 @@ def planar_arm_standard_mass_matrix(lengths) -> tuple[list[sp.Symbol], list[sp.S
     m = symbols_vector([f"m{i + 1}" for i in range(n)])
     phis = [sum(q[: i + 1]) for i in range(n)]
     phids = [sum(qd[: i + 1]) for i in range(n)]
-    px, py = sp.Integer(0), sp.Integer(0)
     vx, vy = sp.Integer(0), sp.Integer(0)
     T = 0
     for i in range(n):

@@ -28,7 +28,7 @@ from __future__ import annotations
 import math
 import sys
 import time
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import casadi as ca
@@ -330,7 +330,7 @@ def _run_scaled(cl: ClosedLoop, settings: SimulationSettings, t_eval_pre) -> dic
 
 def _physical_arrays(cl: ClosedLoop, t: np.ndarray, xs: np.ndarray) -> dict:
     L = cl.layout
-    N, n, p = L.N, L.n, L.p
+    N, n = L.N, L.n
     sl = L.physical_slices()
     taus = np.asarray(cl.physical_tau.map(len(t))(t[None, :], xs.T)).T if len(t) else np.zeros((0, N * n))
     q = xs[:, sl["q"]].reshape(-1, N, n)

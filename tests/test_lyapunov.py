@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 import sympy as sp
 
-from conftest import PAPER, ROOT, run_cli
+from conftest import ROOT, run_cli
 from dptco_sym.certify import converged, frontier, lyapunov_constants
 from dptco_sym.closed_loop import ClosedLoop
 from dptco_sym.design import design_gains
