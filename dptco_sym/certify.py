@@ -267,7 +267,16 @@ def certify(system: NetworkedSystem, *, samples: int = 3000, starts: int = 6, ra
         design = {"error": exc.reason}
     front = {"scale": None, "certified_over_frontier_log10": None}
     if with_frontier:
-        fr = frontier(system, which=tuple(frontier_gains))
+        bar = None
+        if progress:
+            import sys
+
+            from tqdm import tqdm
+
+            bar = tqdm(total=10, desc="frontier bisection", unit="run", delay=2.0, file=sys.stderr, leave=False)
+        fr = frontier(system, which=tuple(frontier_gains), progress=bar.update if bar else None)
+        if bar:
+            bar.close()
         front.update(fr)
         if fr.get("scale") is not None and cert_gains is not None:
             fg = gains.scaled(fr["scale"], tuple(frontier_gains))

@@ -69,7 +69,6 @@ def test_batch_failure_does_not_sink_and_results_stream(tmp_path):
     doc = paper_dict()
     doc["simulation"]["t_end"] = 2.1
     runs = make_runs(doc, 3, vary="initial", seed=1, spread=0.3)
-    bad = dict(doc)
     bad = json.loads(json.dumps(doc))
     bad["gains"]["c"] = -1.0  # invalid: this run must fail alone
     runs.append(BatchRun(3, bad, "bad gains"))
