@@ -232,8 +232,11 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--jit", action="store_true",
                    help="compile the vector field and its Jacobian to C (cached by expression hash)")
     s.add_argument("--linear-solver", help="CasADi linear solver for CVODES' Newton systems (default qr)")
-    s.add_argument("--newton-scheme", choices=["auto", "direct", "gmres", "bcgstab", "tfqmr"],
-                   help="direct factorisation or matrix-free Krylov (default auto: direct below 200 states)")
+    s.add_argument("--newton-scheme",
+                   choices=["auto", "direct", "block", "block-direct", "gmres", "bcgstab", "tfqmr"],
+                   help="Newton linear algebra: direct factorisation, block (GMRES preconditioned by the "
+                        "per-agent block diagonal, compiled), block-direct, or unpreconditioned Krylov "
+                        "(default auto: direct below 200 states, block from there)")
     s.add_argument("--quiet", action="store_true", help="no progress bar")
     s.set_defaults(func=cmd_simulate)
 

@@ -59,6 +59,15 @@ class Layout:
                 "e_s2": slice(3 * Nn, 4 * Nn), "theta_hat": slice(4 * Nn, base),
                 "ell": slice(base, base + 1), "m": slice(base + 1, base + 1 + self.n)}
 
+    def scaled_owner(self) -> np.ndarray:
+        """The agent each scaled state belongs to (-1 for the shared ell and m)."""
+        owner = np.full(self.n_scaled, -1)
+        sl = self.scaled_slices()
+        for k in ("e_varpi", "e_v", "e_s1", "e_s2"):
+            owner[sl[k]] = np.arange(self.N * self.n) // self.n
+        owner[sl["theta_hat"]] = np.arange(self.N * self.p) // self.p
+        return owner
+
     @property
     def n_physical(self) -> int:
         return 4 * self.N * self.n + self.N * self.p

@@ -2,8 +2,11 @@
 
 ``compiled(f)`` generates C for ``f`` and its Jacobian (``jac_<name>``, which CasADi's
 ``external`` loader picks up for CVODES' Newton matrix), compiles it with the system C
-compiler and loads it. The cache key is a SHA-256 of the serialised expression graph, the
-CasADi version and the compiler flags, so an unchanged closed loop is compiled once.
+compiler and loads it. ``compiled_with_jacobian(f, J)`` does the same with a *given* Newton
+matrix ``J`` (an approximation, e.g. the per-agent block diagonal) and the exact forward
+derivative ``fwd1_<name>``: Jacobian-vector products stay exact, the factorised matrix is ``J``.
+The cache key is a SHA-256 of the serialised expression graphs, the CasADi version and the
+compiler flags, so an unchanged closed loop is compiled once.
 Cache directory: ``$DPTCO_JIT_CACHE`` or ``~/.cache/dptco_sym/jit``.
 """
 from __future__ import annotations
@@ -28,29 +31,31 @@ def cache_dir() -> Path:
     return d
 
 
-def expression_hash(f: ca.Function) -> str:
+def expression_hash(*fs: ca.Function) -> str:
     h = hashlib.sha256()
-    h.update(f.serialize().encode())
+    for f in fs:
+        h.update(f.serialize().encode())
     h.update(ca.__version__.encode())
     h.update(" ".join(CFLAGS).encode())
     return h.hexdigest()[:24]
 
 
-def compiled(f: ca.Function, compiler: str | None = None, with_jacobian: bool = True) -> ca.Function:
-    """``f`` as a compiled external function (with its Jacobian unless told otherwise), from the
-    cache if present."""
-    cc = compiler or os.environ.get("CC") or shutil.which("gcc") or shutil.which("cc")
+def find_compiler(compiler: str | None = None) -> str | None:
+    return compiler or os.environ.get("CC") or shutil.which("gcc") or shutil.which("cc")
+
+
+def _library(name: str, key: str, functions: list[ca.Function], compiler: str | None) -> str:
+    """Path of the compiled library holding ``functions`` (built unless cached under ``key``)."""
+    cc = find_compiler(compiler)
     if not cc:
         raise ComputationError("jit: no C compiler found (install gcc or set CC), or run without --jit")
-    key = expression_hash(f) + ("" if with_jacobian else "_nojac")
-    lib = cache_dir() / f"{f.name()}_{key}.so"
+    lib = cache_dir() / f"{name}_{key}.so"
     if not lib.exists():
         with tempfile.TemporaryDirectory() as tmp:
-            src = f"{f.name()}_{key}.c"
+            src = f"{name}_{key}.c"
             cg = ca.CodeGenerator(src)
-            cg.add(f)
-            if with_jacobian:
-                cg.add(f.jacobian())
+            for f in functions:
+                cg.add(f)
             cg.generate(tmp + os.sep)
             tmp_lib = Path(tmp) / lib.name
             res = subprocess.run([cc, *CFLAGS, str(Path(tmp) / src), "-o", str(tmp_lib), "-lm"],
@@ -58,7 +63,40 @@ def compiled(f: ca.Function, compiler: str | None = None, with_jacobian: bool = 
             if res.returncode != 0:
                 raise ComputationError(f"jit: compiling {src} failed: {res.stderr.strip()[:400]}")
             shutil.move(str(tmp_lib), lib)  # atomic within the cache directory's file system
-    return ca.external(f.name(), str(lib))
+    return str(lib)
+
+
+def compiled(f: ca.Function, compiler: str | None = None, with_jacobian: bool = True) -> ca.Function:
+    """``f`` as a compiled external function (with its Jacobian unless told otherwise), from the
+    cache if present."""
+    key = expression_hash(f) + ("" if with_jacobian else "_nojac")
+    fs = [f, f.jacobian()] if with_jacobian else [f]
+    return ca.external(f.name(), _library(f.name(), key, fs, compiler))
+
+
+def _renamed(f: ca.Function, name: str) -> ca.Function:
+    return ca.Function(name, f.sx_in(), f.call(f.sx_in()), f.name_in(), f.name_out())
+
+
+def compiled_with_jacobian(f: ca.Function, jacobian: ca.SX,
+                           compiler: str | None = None) -> ca.Function:
+    """``f(x, p)`` (SX, one output) compiled with ``jacobian`` (SX in f's inputs, d out / d x) as the
+    Jacobian CasADi differentiates with, and f's exact forward derivative for single directions.
+
+    CasADi uses ``fwd1_<name>`` for one forward direction and ``jac_<name>`` when more directions
+    are requested at once (Jacobian assembly), because ``jac_penalty * nnz_in`` lies between 1 and 2
+    and ``ad_weight = 0``; ``jac_<name>``'s sparsity is the one CasADi propagates. So CVODES'
+    Jacobian-vector products are exact while its Newton matrix is ``jacobian``.
+    """
+    x, p = f.sx_in()
+    out = ca.SX.sym("out", f.sparsity_out(0))
+    jac = ca.Function("jac_" + f.name(), [x, p, out], [jacobian, ca.SX(f.numel_out(0), p.numel())],
+                      [*f.name_in(), "out_" + f.name_out(0)],
+                      [f"jac_{f.name_out(0)}_{f.name_in(0)}", f"jac_{f.name_out(0)}_{f.name_in(1)}"])
+    fwd = _renamed(f.forward(1), "fwd1_" + f.name())
+    key = expression_hash(f, jac) + "_jfwd"
+    lib = _library(f.name(), key, [f, jac, fwd], compiler)
+    return ca.external(f.name(), lib, {"jac_penalty": 1.5 / f.nnz_in(), "ad_weight": 0.0})
 
 
 def dae_function(name: str, x, p, ode, t=None) -> ca.Function:

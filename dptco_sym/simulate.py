@@ -61,10 +61,12 @@ class SimulationSettings:
     krylov_max_step: float | None = 0.005  #: step cap in the integration variable with Krylov Newton solves
     linear_solver: str = "qr"       #: CasADi sparse linear solver for the Newton systems (qr scales
                                     #: linearly in N here; csparse quadratically, see docs/benchmarks.md)
-    newton_scheme: str = "auto"     #: auto | direct (sparse factorisation) | gmres | bcgstab | tfqmr
-                                    #: (matrix-free, AD Jacobian-vector products). auto: direct below
-                                    #: KRYLOV_FROM states, gmres from there (direct factors fill on
-                                    #: expander-like graphs, see docs/numerics.md)
+    newton_scheme: str = "auto"     #: auto | direct (sparse factorisation) | block (GMRES with exact
+                                    #: AD products, per-agent block-diagonal preconditioner; compiled)
+                                    #: | block-direct (modified Newton with that matrix) | gmres |
+                                    #: bcgstab | tfqmr (matrix-free, unpreconditioned). auto: direct
+                                    #: below KRYLOV_FROM states, block from there (direct factors fill
+                                    #: on expander-like graphs, see docs/numerics.md)
     progress: bool = False          #: tqdm progress bar on stderr (shown after 2 s)
     jit: bool = False               #: compile the vector field to C (cached by expression hash)
 
@@ -172,20 +174,42 @@ def _progress(total: int, enabled: bool, desc: str):
     return tqdm(total=total, desc=desc, unit="seg", delay=2.0, file=sys.stderr, leave=False)
 
 
-KRYLOV_FROM = 200  #: state count from which newton_scheme "auto" uses matrix-free GMRES
+KRYLOV_FROM = 200  #: state count from which newton_scheme "auto" leaves plain sparse factorisation
+NEWTON_SCHEMES = ("auto", "direct", "block", "block-direct", "gmres", "bcgstab", "tfqmr")
 
 
-def _cvodes_options(settings: SimulationSettings, n_states: int) -> dict:
+def newton_scheme_for(settings: SimulationSettings, n_states: int, blockable: bool) -> str:
+    """The Newton linear-algebra scheme a run uses (``settings.newton_scheme`` with auto resolved).
+
+    auto: ``direct`` below KRYLOV_FROM states; from there ``block`` (GMRES preconditioned by the
+    per-agent block diagonal, compiled) when the formulation has an agent structure and a C compiler
+    is present, plain ``gmres`` otherwise (docs/numerics.md, "Large networks").
+    """
     scheme = settings.newton_scheme
+    if scheme not in NEWTON_SCHEMES:
+        raise ValueError(f"newton_scheme must be one of {NEWTON_SCHEMES}, got {scheme!r}")
     if scheme == "auto":
-        scheme = "direct" if n_states < KRYLOV_FROM else "gmres"
+        if n_states < KRYLOV_FROM:
+            return "direct"
+        from .jit import find_compiler
+
+        return "block" if blockable and find_compiler() else "gmres"
+    if scheme.startswith("block") and not blockable:
+        raise ValueError(f"newton_scheme {scheme!r} needs the scaled method's per-agent structure; "
+                         "use direct or gmres with this method")
+    return scheme
+
+
+def _cvodes_options(settings: SimulationSettings, scheme: str) -> dict:
     opts = {"abstol": settings.atol, "reltol": settings.rtol, "max_num_steps": settings.max_num_steps,
-            "newton_scheme": scheme, "disable_internal_warnings": True}
-    if scheme == "direct":
-        opts["linear_solver"] = settings.linear_solver
+            "disable_internal_warnings": True}
+    if scheme in ("direct", "block-direct"):   # block-direct: modified Newton with the block matrix
+        opts.update(newton_scheme="direct", linear_solver=settings.linear_solver)
+    elif scheme == "block":                    # exact AD products, block-diagonal preconditioner
+        opts.update(newton_scheme="gmres", use_preconditioner=True, max_krylov=20,
+                    linear_solver=settings.linear_solver)
     else:  # matrix-free Krylov: AD Jacobian-vector products, no factorisation
-        opts["use_preconditioner"] = False
-        opts["max_krylov"] = 50
+        opts.update(newton_scheme=scheme, use_preconditioner=False, max_krylov=50)
         if settings.krylov_max_step:
             # unpreconditioned GMRES needs h * |lambda| moderate; the scaled loop's fastest modes are
             # O(k2 / k_mlow), so the step is capped (cheap steps) rather than letting GMRES stall
@@ -193,9 +217,40 @@ def _cvodes_options(settings: SimulationSettings, n_states: int) -> dict:
     return opts
 
 
-def _cvodes(name: str, rhs_expr, x, p, settings: SimulationSettings, grid: np.ndarray, t=None) -> ca.Function:
+def agent_block_jacobian(rhs_expr, x, owner: np.ndarray):
+    """d rhs / d x restricted to the entries inside one agent, the diagonal, and the columns of the
+    shared states (owner -1): block diagonal up to a few dense columns, so it factorises without
+    fill whatever the graph. The entries dropped are the graph couplings (Laplacian terms) and
+    the auxiliary mean's row."""
+    J = ca.jacobian(rhs_expr, x)
+    r, c = (np.asarray(a) for a in J.sparsity().get_triplet())
+    keep = ((owner[r] == owner[c]) & (owner[r] >= 0)) | (r == c) | ((owner[c] < 0) & (owner[r] >= 0))
+    n = x.numel()
+    pattern = ca.Sparsity.triplet(n, n, r[keep].tolist(), c[keep].tolist()) + ca.Sparsity.diag(n)
+    return ca.project(J, pattern)
+
+
+def _cvodes(name: str, rhs_expr, x, p, settings: SimulationSettings, grid: np.ndarray, t=None,
+            owner: np.ndarray | None = None) -> ca.Function:
     """CVODES (BDF, Newton, AD Jacobian) on a normalised segment [0, 1] with outputs at ``grid``;
-    with ``settings.jit`` the vector field and its Jacobian are compiled C (cached by hash)."""
+    with ``settings.jit`` the vector field and its Jacobian are compiled C (cached by hash).
+    ``owner`` (agent of each state) enables the block schemes."""
+    scheme = newton_scheme_for(settings, x.numel(), owner is not None and t is None)
+    opts = _cvodes_options(settings, scheme)
+    if scheme.startswith("block"):
+        from .jit import compiled_with_jacobian
+
+        J_block = agent_block_jacobian(rhs_expr, x, owner)
+        ext = compiled_with_jacobian(ca.Function(name + "_rhs", [x, p], [rhs_expr], ["x", "p"], ["ode"]),
+                                     J_block)
+        xm, pm = ca.MX.sym("x", x.numel()), ca.MX.sym("p", p.numel())
+        F = ca.integrator(name, "cvodes", {"x": xm, "p": pm, "ode": ext(xm, pm)}, 0.0, list(grid), opts)
+        assembled = F.get_function("jacF").sparsity_out(0)
+        if assembled != J_block.sparsity():
+            raise ComputationError(f"{scheme} Newton: CasADi {ca.__version__} assembled a Jacobian with "
+                                   f"{assembled.nnz()} entries instead of the block pattern's "
+                                   f"{J_block.nnz()}; use newton_scheme direct or gmres")
+        return F
     if settings.jit:
         from .jit import compiled, dae_function
 
@@ -204,7 +259,7 @@ def _cvodes(name: str, rhs_expr, x, p, settings: SimulationSettings, grid: np.nd
         dae = {"x": x, "p": p, "ode": rhs_expr}
         if t is not None:
             dae["t"] = t
-    return ca.integrator(name, "cvodes", dae, 0.0, list(grid), _cvodes_options(settings, x.numel()))
+    return ca.integrator(name, "cvodes", dae, 0.0, list(grid), opts)
 
 
 def _accumulate(stats: dict, new: dict) -> None:
@@ -298,7 +353,8 @@ def _run_scaled(cl: ClosedLoop, settings: SimulationSettings, t_eval_pre) -> dic
     K = settings.points_per_segment
     Xs = ca.SX.sym("X", cl.layout.n_scaled)
     dS = ca.SX.sym("dS")
-    F = _cvodes("scaled_cvodes", dS * cl.scaled(Xs), Xs, dS, settings, np.linspace(0, 1, K + 1)[1:])
+    F = _cvodes("scaled_cvodes", dS * cl.scaled(Xs), Xs, dS, settings, np.linspace(0, 1, K + 1)[1:],
+                owner=cl.layout.scaled_owner())
     ell_slice = cl.layout.scaled_slices()["ell"]
     where = lambda a, b, x: (f"in the mu-clock segment s in [{a:.6g}, {b:.6g}] "
                              f"(T - t = {float(sch.tau_from_ell(x[ell_slice][0])):.3g})")

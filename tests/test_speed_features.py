@@ -112,3 +112,68 @@ def test_json_outputs_never_contain_nan():
 
     text = dumps({"a": float("nan"), "b": [np.float64(np.inf), 1.0], "c": np.array([1, 2]), "d": np.bool_(True)})
     assert json.loads(text) == {"a": None, "b": [None, 1.0], "c": [1, 2], "d": True}
+
+
+def _circulant4(N: int):
+    """A 4-regular circulant graph (i ~ i+1, i ~ i+3): expander-like, no networkx needed."""
+    d = paper_dict()
+    d["network"] = {"n_agents": N, "edges": [[i, (i + k) % N, 1.0] for i in range(N) for k in (1, 3)]}
+    d["objective"]["formation"] = "none"
+    d["initial"]["y"] = np.random.default_rng(N).uniform(-3, 3, (N, 2)).tolist()
+    d["initial"]["theta_hat"] = [2.0, 2.0, 2.0]
+    return build_system(parse_scenario(d, f"circulant{N}"))
+
+
+@pytest.mark.skipif(shutil.which("gcc") is None, reason="gcc not installed")
+def test_block_newton_jacobian_is_the_agent_block_and_products_are_exact(tmp_path, monkeypatch):
+    """The block schemes rely on CasADi assembling jac_<name> for the Newton matrix while using the
+    exact forward derivative for single directions; check both numerically against the SX Jacobian."""
+    from dptco_sym.simulate import _cvodes, agent_block_jacobian
+
+    monkeypatch.setenv("DPTCO_JIT_CACHE", str(tmp_path))
+    cl = ClosedLoop(_circulant4(8))
+    X, dS = ca.SX.sym("X", cl.layout.n_scaled), ca.SX.sym("dS")
+    rhs = dS * cl.scaled(X)
+    owner = cl.layout.scaled_owner()
+    F = _cvodes("blk", rhs, X, dS, SimulationSettings(newton_scheme="block"), np.array([1.0]), owner=owner)
+    x0 = cl.scaled_from_physical(cl.system.schedule.t0, cl.initial_physical())
+    J_exact = np.array(ca.Function("J", [X, dS], [ca.jacobian(rhs, X)])(x0, 1.0))
+    J_used = np.array(F.get_function("jacF")(0, x0, [], 1.0, [])[0])
+    rows, cols = np.nonzero(J_used)
+    shared = owner < 0
+    # only within-agent entries, plus the shared columns (ell, m) and the diagonal
+    assert np.all((owner[rows] == owner[cols]) | shared[cols] | (rows == cols))
+    inside = (owner[:, None] == owner[None, :]) & ~shared[:, None]
+    np.testing.assert_allclose(J_used[inside], J_exact[inside], rtol=1e-12, atol=1e-12)
+    assert np.abs(J_exact[~inside & ~shared[None, :]]).max() > 1.0   # the graph coupling (c w = 1.3) was dropped
+    v = np.random.default_rng(0).normal(size=X.numel())
+    jv = np.array(F.get_function("jtimesF")(0, x0, [], 1.0, [], v, [])[0]).ravel()
+    np.testing.assert_allclose(jv, J_exact @ v, rtol=1e-12, atol=1e-12)   # exact, not the block matrix
+    assert agent_block_jacobian(rhs, X, owner).nnz() == np.count_nonzero(
+        np.array(ca.DM(agent_block_jacobian(rhs, X, owner).sparsity(), 1)))
+
+
+@pytest.mark.skipif(shutil.which("gcc") is None, reason="gcc not installed")
+def test_block_newton_schemes_reproduce_direct(tmp_path, monkeypatch):
+    monkeypatch.setenv("DPTCO_JIT_CACHE", str(tmp_path))
+    system = _circulant4(8)
+    ref = simulate(system, SimulationSettings(t_end=2.1, newton_scheme="direct"), t_eval=[1.0, 1.9])
+    for scheme in ("block", "block-direct"):
+        r = simulate(system, SimulationSettings(t_end=2.1, newton_scheme=scheme), t_eval=[1.0, 1.9])
+        assert r.closest_to_T <= 1.01e-9 and r.error_at_T < 1e-20
+        for t in (1.0, 1.9):
+            np.testing.assert_allclose(r.y[r.at(t)], ref.y[ref.at(t)], atol=1e-8)
+
+
+def test_newton_scheme_resolution():
+    from dptco_sym.simulate import KRYLOV_FROM, newton_scheme_for
+
+    auto = SimulationSettings()
+    assert newton_scheme_for(auto, KRYLOV_FROM - 1, True) == "direct"
+    assert newton_scheme_for(auto, KRYLOV_FROM, False) == "gmres"   # no agent structure: plain Krylov
+    if shutil.which("gcc"):
+        assert newton_scheme_for(auto, KRYLOV_FROM, True) == "block"
+    with pytest.raises(ValueError, match="newton_scheme"):
+        newton_scheme_for(SimulationSettings(newton_scheme="lu"), 10, True)
+    with pytest.raises(ValueError, match="per-agent structure"):
+        newton_scheme_for(SimulationSettings(newton_scheme="block"), 10, False)
