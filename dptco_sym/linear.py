@@ -1,0 +1,35 @@
+"""The late phase of the mu-clock loop, linearised: does a given case keep its scaled errors bounded?
+
+As ell = ln mu grows, the scaled loop (closed_loop.py, ``scaled``) tends to a fixed vector field
+whose equilibrium is X = 0 (zero errors, theta_hat = 0). Its Jacobian there, taken at a large
+ell on the states that evolve (ell itself excluded, the auxiliary mean m kept so that the
+consensus direction psi_1 is the decaying one), decides the fate of the scaled errors
+e~ = mu^iota e: an eigenvalue with positive real part r makes them grow like exp(r s). That is a
+counterexample to prescribed-time convergence with bounded internal signals (the adaptation
+loop's frequency grows with the errors, so the mu-clock integration's cost grows without bound),
+even where the physical error still reaches zero at T.
+"""
+from __future__ import annotations
+
+import casadi as ca
+import numpy as np
+
+from .closed_loop import ClosedLoop
+
+ELL_LATE = 30.0  #: mu = e^30: every exp(-k ell) factor of the scaled loop is below 1e-13
+
+
+def late_phase_spectrum(cl: ClosedLoop, ell: float = ELL_LATE) -> np.ndarray:
+    """Eigenvalues of the scaled loop's Jacobian at X = 0 and the given ell (ell's row/column dropped)."""
+    sl = cl.layout.scaled_slices()
+    X = ca.SX.sym("X", cl.layout.n_scaled)
+    x0 = np.zeros(cl.layout.n_scaled)
+    x0[sl["ell"]] = ell
+    A = np.array(ca.Function("J", [X], [ca.jacobian(cl.scaled(X), X)])(x0))
+    keep = np.r_[0:sl["ell"].start, sl["m"].start:sl["m"].stop]
+    return np.linalg.eigvals(A[np.ix_(keep, keep)])
+
+
+def late_phase_rate(cl: ClosedLoop, ell: float = ELL_LATE) -> float:
+    """Largest real part of :func:`late_phase_spectrum`: > 0 means growing scaled errors."""
+    return float(late_phase_spectrum(cl, ell).real.max())
