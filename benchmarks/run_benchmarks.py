@@ -5,8 +5,9 @@ Sections (all in one process per section, on one machine; memory cases in subpro
 methods  the paper scenario: scaled to T - 1e-9 and to t_end, physical to T - 1e-3, rk4 at
          h = 1e-5 as far as it gets and to 0.995 T, SciPy solve_ivp (Radau, CasADi Jacobian) on the
          physical formulation to 0.95 T; errors at t = 0.95 T against a tight-tolerance reference
-scaling  random 4-regular graphs N = 6, 26, 100, 200: build time, integration time, memory, Jacobian nnz
-solvers  CasADi linear solvers for the Newton systems at N = 26 and 52
+scaling  random 4-regular graphs N = 6, 26, 52, 100, 200 to T - 1e-9 and to T - 1e-3: build time,
+         integration time, memory, Jacobian nnz, late-phase growth rate of the scaled errors
+solvers  Newton schemes and CasADi linear solvers at N = 26 and 52
 cycles   C_N with the paper's gains: largest N with bounded scaled errors; verifier's c against lambda_2
 batch    100 runs of the paper scenario, serial against both cores
 
@@ -170,26 +171,35 @@ def bench_methods(quick: bool) -> dict:
 
 
 # ------------------------------------------------------------------ scaling
-def scaling_case(N: int, jit: bool, linear_solver: str, newton_scheme: str = "auto") -> dict:
-    """One scaling case in this (fresh) process; prints JSON."""
+def scaling_case(N: int, jit: bool, linear_solver: str, newton_scheme: str = "auto",
+                 closest: float = 1e-9) -> dict:
+    """One scaling case in this (fresh) process; prints JSON. Build time includes compiling the
+    block-Newton library when the scheme needs it (the run then finds it in the cache)."""
     import resource
 
     import casadi as ca
 
     from dptco_sym.closed_loop import ClosedLoop
     from dptco_sym.errors import ComputationError
+    from dptco_sym.linear import late_phase_rate
     from dptco_sym.scenario import parse_scenario
-    from dptco_sym.simulate import SimulationSettings, simulate
+    from dptco_sym.simulate import SimulationSettings, _cvodes, agent_block_jacobian, newton_scheme_for, simulate
     from dptco_sym.system import build_system
 
     t0 = time.perf_counter()
     system = build_system(parse_scenario(random_regular_doc(N), f"<rr4-{N}>"))
     cl = ClosedLoop(system)
-    X = ca.SX.sym("X", cl.layout.n_scaled)
-    J = ca.jacobian(cl.scaled(X), X)
-    build = time.perf_counter() - t0
     settings = SimulationSettings(t_end=system.schedule.T + 0.5, jit=jit, linear_solver=linear_solver,
-                                  newton_scheme=newton_scheme)
+                                  newton_scheme=newton_scheme, closest=closest)
+    X, dS = ca.SX.sym("X", cl.layout.n_scaled), ca.SX.sym("dS")   # the names simulate() uses
+    rhs = dS * cl.scaled(X)
+    J = ca.jacobian(rhs, X)
+    scheme = newton_scheme_for(settings, X.numel(), True)
+    block_nnz = agent_block_jacobian(rhs, X, cl.layout.scaled_owner()).nnz()
+    if scheme.startswith("block") or jit:   # compile now, so that build and integration stay apart
+        _cvodes("scaled_cvodes", rhs, X, dS, settings, np.array([1.0]), owner=cl.layout.scaled_owner())
+    build = time.perf_counter() - t0
+    rate = late_phase_rate(cl)
     t0 = time.perf_counter()
     try:
         res = simulate(system, settings)
@@ -198,49 +208,59 @@ def scaling_case(N: int, jit: bool, linear_solver: str, newton_scheme: str = "au
         res, failure = exc.partial, exc.reason
     wall = time.perf_counter() - t0
     s = res.summary()
-    return {"N": N, "states": cl.layout.n_scaled, "jac_nnz": int(J.nnz()), "build_s": build, "integrate_s": wall,
-            "nsteps": s["nsteps"], "closest_to_T": s["closest_to_T"], "error_at_T": s["error_at_T"],
+    return {"N": N, "states": cl.layout.n_scaled, "jac_nnz": int(J.nnz()), "block_nnz": int(block_nnz),
+            "build_s": build, "integrate_s": wall, "nsteps": s["nsteps"], "closest_to_T": s["closest_to_T"],
+            "target_closest": closest, "error_at_T": s["error_at_T"], "late_phase_rate": rate,
             "scaled_error_max": s.get("scaled_error_max"), "failure": failure, "jit": jit,
-            "linear_solver": linear_solver, "newton_scheme": newton_scheme,
+            "linear_solver": linear_solver, "newton_scheme": newton_scheme, "scheme_used": scheme,
             "max_rss_MiB": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024}
 
 
-def _subprocess_case(N: int, jit: bool, ls: str, scheme: str = "auto") -> dict:
+def _subprocess_case(N: int, jit: bool, ls: str, scheme: str = "auto", closest: float = 1e-9) -> dict:
     out = subprocess.run([sys.executable, __file__, "--case", str(N), "--jit", str(int(jit)), "--ls", ls,
-                          "--scheme", scheme],
+                          "--scheme", scheme, "--closest", repr(closest)],
                          capture_output=True, text=True, cwd=ROOT)
     if out.returncode != 0:
         return {"N": N, "failure": out.stderr.strip().splitlines()[-1] if out.stderr else "crashed"}
     return json.loads(out.stdout.strip().splitlines()[-1])
 
 
-SCALING_NS = [6, 26, 100, 200]
+SCALING_NS = [6, 26, 52, 100, 200]
+SCALING_SHORT = 1e-3   #: the horizon every N completes with the paper's gains: T - 1e-3
+
+
+def _fit(rows: list[dict], lo: int = 26) -> dict | None:
+    ok = [r for r in rows if r.get("integrate_s") and not r.get("failure") and r["N"] >= lo]
+    if len(ok) < 2:
+        return None
+    x = np.log([r["N"] for r in ok])
+    return {"exponent_integration": float(np.polyfit(x, np.log([r["integrate_s"] for r in ok]), 1)[0]),
+            "exponent_per_step": float(np.polyfit(x, np.log([r["integrate_s"] / r["nsteps"] for r in ok]), 1)[0]),
+            "exponent_steps": float(np.polyfit(x, np.log([r["nsteps"] for r in ok]), 1)[0]),
+            "range": [ok[0]["N"], ok[-1]["N"]]}
 
 
 def bench_scaling(quick: bool) -> dict:
     Ns = [6, 26] if quick else SCALING_NS
-    rows = []
-    for N in Ns:
-        r = _subprocess_case(N, False, "qr", "auto")
-        rows.append(r)
-        print(f"  N = {N}: {r}", flush=True)
-    ok = [r for r in rows if r.get("integrate_s") and r["N"] >= 26]
-    fit = None
-    if len(ok) >= 2:
-        x = np.log([r["N"] for r in ok])
-        fit = {"exponent_integration": float(np.polyfit(x, np.log([r["integrate_s"] for r in ok]), 1)[0]),
-               "exponent_per_step": float(np.polyfit(x, np.log([r["integrate_s"] / r["nsteps"] for r in ok]), 1)[0]),
-               "range": [ok[0]["N"], ok[-1]["N"]]}
-    return {"rows": rows, "fit": fit}
+    out = {}
+    for key, closest in (("full", 1e-9), ("short", SCALING_SHORT)):
+        rows = []
+        for N in Ns:
+            r = _subprocess_case(N, False, "qr", "auto", closest)
+            rows.append(r)
+            print(f"  {key} N = {N}: {r}", flush=True)
+        out[key] = {"rows": rows, "fit": _fit(rows), "closest": closest}
+    return out
 
 
 def bench_solvers(quick: bool) -> dict:
     rows = []
     for N in ([26] if quick else [26, 52]):
-        for ls, scheme in (("qr", "direct"), ("csparse", "direct"), ("qr", "gmres")):
+        for ls, scheme in (("qr", "direct"), ("csparse", "direct"), ("qr", "gmres"), ("qr", "block"),
+                           ("csparse", "block"), ("qr", "block-direct")):
             r = _subprocess_case(N, False, ls, scheme)
             rows.append(r)
-            print(f"  N = {N}, {scheme}/{ls}: {r.get('integrate_s')}", flush=True)
+            print(f"  N = {N}, {scheme}/{ls}: {r.get('integrate_s')} {r.get('failure')}", flush=True)
     return {"rows": rows}
 
 
@@ -403,10 +423,11 @@ def main() -> int:
     ap.add_argument("--jit", type=int, default=0)
     ap.add_argument("--ls", default="qr")
     ap.add_argument("--scheme", default="auto")
+    ap.add_argument("--closest", type=float, default=1e-9)
     ap.add_argument("--ns", type=lambda t: [int(x) for x in t.split(",")], help="network sizes for 'scaling'")
     args = ap.parse_args()
     if args.case:
-        print(json.dumps(scaling_case(args.case, bool(args.jit), args.ls, args.scheme)))
+        print(json.dumps(scaling_case(args.case, bool(args.jit), args.ls, args.scheme, args.closest)))
         return 0
     if args.ns:
         SCALING_NS[:] = args.ns

@@ -26,6 +26,7 @@ from .closed_loop import ClosedLoop
 from .design import DesignSettings, design_gains
 from .errors import ComputationError
 from .jsonio import dumps
+from .linear import late_phase
 from .lyapunov import (LyapunovConstants, LyapunovFunctions, U_matrix, falsify, reachable_basis,
                        symbolic_lyapunov)
 from .simulate import SimulationResult, SimulationSettings, simulate
@@ -135,10 +136,11 @@ class CertifyReport:
     design: dict | None
     sim: SimulationResult | None = field(default=None, repr=False)
     slacks: dict | None = field(default=None, repr=False)
+    late_phase: dict = field(default_factory=dict)
 
     def to_dict(self) -> dict:
         return {"claims": self.claims, "trajectory": self.trajectory, "frontier": self.frontier,
-                "certified": self.certified}
+                "certified": self.certified, "late_phase": self.late_phase}
 
     def summary_text(self) -> str:
         lines = [f"{'claim':<12}{'label':<16}{'holds':<7}{'checked by':<15}{'printed':>12}{'corrected':>12}"]
@@ -156,6 +158,10 @@ class CertifyReport:
             lines.append(f"gain frontier: scale {f['scale']:.4g}; certified / frontier = 10^"
                          f"{f['certified_over_frontier_log10']:.2f}" if f.get("certified_over_frontier_log10")
                          is not None else f"gain frontier: scale {f['scale']:.4g}")
+        lp = self.late_phase
+        if lp.get("rate") is not None:
+            lines.append(f"late-phase linearisation: growth rate {lp['rate']:.4g} "
+                         f"(accuracy {lp['accuracy']:.2g}): {lp['verdict']}")
         lines.append(f"scenario gains certified by DC1-DC4: {self.certified}")
         return "\n".join(lines)
 
@@ -285,7 +291,20 @@ def certify(system: NetworkedSystem, *, samples: int = 3000, starts: int = 6, ra
                       "sigma": float(np.max(cert_gains.sigma / fg.sigma))}
             front["ratios_log10"] = {k: math.log10(r) for k, r in ratios.items()}
             front["certified_over_frontier_log10"] = max(front["ratios_log10"].values())
-    return CertifyReport(claims, traj, front, bool(v.certified), v, design, sim, slacks)
+    return CertifyReport(claims, traj, front, bool(v.certified), v, design, sim, slacks,
+                         _late_phase(system, gains))
+
+
+LATE_PHASE_MAX_STATES = 3000  #: dense eigenvalues beyond this would dominate certify's run time
+
+
+def _late_phase(system: NetworkedSystem, gains: Gains) -> dict:
+    """The late-phase growth rate of the scaled errors and its verdict (linear.py)."""
+    cl = ClosedLoop(system, gains)
+    if cl.layout.n_scaled > LATE_PHASE_MAX_STATES:
+        return {"rate": None, "verdict": None, "note": f"skipped: more than {LATE_PHASE_MAX_STATES} states"}
+    lp = late_phase(cl)
+    return {"rate": lp.rate, "accuracy": lp.accuracy, "verdict": lp.verdict}
 
 
 def write_report(report: CertifyReport, system: NetworkedSystem, out: Path) -> Path:
@@ -344,6 +363,16 @@ def write_report(report: CertifyReport, system: NetworkedSystem, out: Path) -> P
                   f"({100 * t['dot_W_violated_fraction']:.1f} % of the points violate it)",
                   f"- the run {'converges' if t['converged'] else 'does not converge'}: {t['convergence']}; "
                   f"error at T {t['error_at_T']:.3g}"]
+    lp = report.late_phase
+    if lp.get("rate") is not None:
+        lines += ["", "## Late phase, linearised", "",
+                  f"The mu-clock loop linearised at its equilibrium for large ell (`dptco_sym.linear`) has "
+                  f"largest real part **{lp['rate']:.4g}** (floating-point accuracy {lp['accuracy']:.2g}): "
+                  + {"bounded": "the scaled errors stay bounded near T.",
+                     "growing": f"the scaled errors grow like exp({lp['rate']:.3g} s) near T, so prescribed-time "
+                                "convergence with bounded internal signals fails for these gains on this graph, "
+                                "and the integration cost grows with them.",
+                     "undecided": "the gains are too stiff for the eigenvalues to decide the sign."}[lp["verdict"]]]
     f = report.frontier
     lines += ["", "## Sufficient, not necessary", ""]
     if f.get("scale") is not None:

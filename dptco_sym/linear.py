@@ -11,6 +11,8 @@ even where the physical error still reaches zero at T.
 """
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import casadi as ca
 import numpy as np
 
@@ -19,17 +21,42 @@ from .closed_loop import ClosedLoop
 ELL_LATE = 30.0  #: mu = e^30: every exp(-k ell) factor of the scaled loop is below 1e-13
 
 
-def late_phase_spectrum(cl: ClosedLoop, ell: float = ELL_LATE) -> np.ndarray:
-    """Eigenvalues of the scaled loop's Jacobian at X = 0 and the given ell (ell's row/column dropped)."""
+def _late_jacobian(cl: ClosedLoop, ell: float) -> np.ndarray:
     sl = cl.layout.scaled_slices()
     X = ca.SX.sym("X", cl.layout.n_scaled)
     x0 = np.zeros(cl.layout.n_scaled)
     x0[sl["ell"]] = ell
     A = np.array(ca.Function("J", [X], [ca.jacobian(cl.scaled(X), X)])(x0))
     keep = np.r_[0:sl["ell"].start, sl["m"].start:sl["m"].stop]
-    return np.linalg.eigvals(A[np.ix_(keep, keep)])
+    return A[np.ix_(keep, keep)]
+
+
+def late_phase_spectrum(cl: ClosedLoop, ell: float = ELL_LATE) -> np.ndarray:
+    """Eigenvalues of the scaled loop's Jacobian at X = 0 and the given ell (ell's row/column dropped)."""
+    return np.linalg.eigvals(_late_jacobian(cl, ell))
 
 
 def late_phase_rate(cl: ClosedLoop, ell: float = ELL_LATE) -> float:
     """Largest real part of :func:`late_phase_spectrum`: > 0 means growing scaled errors."""
     return float(late_phase_spectrum(cl, ell).real.max())
+
+
+@dataclass(frozen=True)
+class LatePhase:
+    """The growth rate with the accuracy a floating-point eigenvalue of this matrix can have."""
+
+    rate: float
+    accuracy: float   #: 100 eps ||A||_1: certified gains (k2 ~ 1e18) make it large
+
+    @property
+    def verdict(self) -> str:
+        """growing | bounded | undecided (the rate is inside the eigenvalue accuracy, which is large)."""
+        if self.rate > self.accuracy:
+            return "growing"
+        return "bounded" if self.accuracy < 1e-6 else "undecided"
+
+
+def late_phase(cl: ClosedLoop, ell: float = ELL_LATE) -> LatePhase:
+    A = _late_jacobian(cl, ell)
+    return LatePhase(float(np.linalg.eigvals(A).real.max()),
+                     float(100 * np.finfo(float).eps * np.linalg.norm(A, 1)))

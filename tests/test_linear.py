@@ -50,3 +50,13 @@ def test_paper_gains_have_a_window_of_laplacian_eigenvalues():
     assert _two_agents(0.9) < 1e-10 < _two_agents(0.87)
     c8 = [[i, (i + 1) % 8, 1.0] for i in range(8)]
     assert late_phase_rate(ClosedLoop(_system(8, c8, _centred(8, 2)))) > 0.05
+
+
+def test_late_phase_verdicts():
+    from dptco_sym.linear import late_phase
+
+    c8 = [[i, (i + 1) % 8, 1.0] for i in range(8)]
+    grow = late_phase(ClosedLoop(_system(8, c8, _centred(8, 2))))
+    assert grow.verdict == "growing" and grow.accuracy < 1e-9
+    hexagon = late_phase(ClosedLoop(_system(6, [[i, (i + 1) % 6, 1.0] for i in range(6)], _centred(6, 3))))
+    assert hexagon.verdict == "bounded"

@@ -170,9 +170,10 @@ def test_certify_cli_contract(tmp_path):
     assert len(by["U_upper"]["witness"]["e_r"]) == 12
     assert doc["certified"] is False
     assert set(doc["trajectory"]) >= {"dot_U_min_slack", "dot_W_min_slack"}
+    assert doc["late_phase"]["verdict"] == "bounded"   # path: lambda = 1, 3 inside the paper gains' window
     assert doc["frontier"]["scale"] is not None and doc["frontier"]["certified_over_frontier_log10"] > 10
     report = (tmp_path / "rep" / "report.md").read_text()
-    assert "Sufficient, not necessary" in report and "slack.png" in report
+    assert "Sufficient, not necessary" in report and "slack.png" in report and "Late phase, linearised" in report
     assert (tmp_path / "rep" / "slack.png").exists()
 
 
@@ -190,6 +191,7 @@ def test_certify_designed_gains_reports_the_dot_W_counterexample(tmp_path):
     assert set(by["dot_W"]["witness"]) >= {"e_s", "theta_tilde", "q"}
     report = (tmp_path / "rep" / "report.md").read_text()
     assert "| dot_W | eq:dot_W | **no** |" in report and "witness" in report
+    assert doc["late_phase"]["verdict"] == "undecided"   # k2 ~ 1e18: eigenvalue accuracy ~ 1e6
 
 
 def test_symbolic_W_matches_the_casadi_W(designed_path3):
