@@ -183,7 +183,8 @@ def scaling_case(N: int, jit: bool, linear_solver: str, newton_scheme: str = "au
     from dptco_sym.errors import ComputationError
     from dptco_sym.linear import late_phase_rate
     from dptco_sym.scenario import parse_scenario
-    from dptco_sym.simulate import SimulationSettings, _cvodes, agent_block_jacobian, newton_scheme_for, simulate
+    from dptco_sym.simulate import (SimulationSettings, _cvodes, agent_block_jacobian, newton_scheme_for,
+                                    scaled_segment_rhs, simulate)
     from dptco_sym.system import build_system
 
     t0 = time.perf_counter()
@@ -191,8 +192,7 @@ def scaling_case(N: int, jit: bool, linear_solver: str, newton_scheme: str = "au
     cl = ClosedLoop(system)
     settings = SimulationSettings(t_end=system.schedule.T + 0.5, jit=jit, linear_solver=linear_solver,
                                   newton_scheme=newton_scheme, closest=closest)
-    X, dS = ca.SX.sym("X", cl.layout.n_scaled), ca.SX.sym("dS")   # the names simulate() uses
-    rhs = dS * cl.scaled(X)
+    X, dS, rhs = scaled_segment_rhs(cl, settings)   # the expression simulate() integrates
     J = ca.jacobian(rhs, X)
     scheme = newton_scheme_for(settings, X.numel(), True)
     block_nnz = agent_block_jacobian(rhs, X, cl.layout.scaled_owner()).nnz()
@@ -355,41 +355,59 @@ def write_markdown(results: dict) -> None:
     if "scaling" in results:
         r = results["scaling"]
         L += ["## Scaling over N (random 4-regular graphs, scaled method, newton_scheme auto)", "",
-              "auto: direct sparse QR below 200 states (N = 6), matrix-free GMRES with AD Jacobian-vector "
-              "products from there (N >= 26).", "",
               "Seeded random 4-regular graphs, the paper's gains and objective without formation, initial positions "
-              "uniform in [-3, 3]^2 (seeded), theta_hat(t0) = [2, 2, 2], run to T - 1e-9 and 0.5 s beyond.", "",
-              "| N | states | Jacobian nnz | build [s] | integration [s] | steps | per step [us] | peak RSS [MiB] | error at T |",
-              "|---|---|---|---|---|---|---|---|---|"]
-        for row in r["rows"]:
-            if row.get("integrate_s") is None:
-                L.append(f"| {row['N']} | failed: {row.get('failure')} |||||||| ")
+              "uniform in [-3, 3]^2 (seeded), theta_hat(t0) = [2, 2, 2]. newton_scheme auto: direct sparse QR "
+              "below 200 states (N = 6), `block` from there: GMRES with exact AD Jacobian-vector products, "
+              "preconditioned by the per-agent block diagonal (compiled; its compile time is in the build column). "
+              "Late-phase rate: largest real part of the linearised mu-clock loop (`dptco_sym.linear`); "
+              "positive means the scaled errors grow like exp(rate s).", ""]
+        for key, title in (("full", "to T - 1e-9 (the issue's horizon)"), ("short", "to T - 1e-3")):
+            if key not in r:
                 continue
-            L.append(f"| {row['N']} | {row['states']} | {row['jac_nnz']} | {row['build_s']:.2f} | "
-                     f"{row['integrate_s']:.1f} | {row['nsteps']} | {1e6 * row['integrate_s'] / row['nsteps']:.0f} | "
-                     f"{row['max_rss_MiB']:.0f} | {row['error_at_T']:.1e} |")
-        if r.get("fit"):
-            f = r["fit"]
-            L += ["", f"Fitted exponent of the integration time between N = {f['range'][0]} and {f['range'][1]}: "
-                  f"**N^{f['exponent_integration']:.2f}** (per step: N^{f['exponent_per_step']:.2f}).", ""]
-        if max(row["N"] for row in r["rows"]) < 200:
-            L += ["**Not met: N = 100 and 200.** With direct factorisation the Newton matrix fills in on these "
-                  "expander graphs; unpreconditioned GMRES is linear per step in the early phase (61, 130, 211 us "
-                  "at N = 26, 52, 100 over s in [0, 0.3]) but needs many iterations in the late, stiff phase, so "
-                  "whole runs grow like N^2.7 and N = 100 did not finish in the time available. A block-diagonal "
-                  "(per-agent) preconditioner is the next step; see docs/numerics.md.", ""]
+            L += [f"### {title}", "",
+                  "| N | states | Jacobian nnz | block nnz | late-phase rate | build [s] | integration [s] | steps | "
+                  "per step [us] | peak RSS [MiB] | reached T - t | error there | outcome |",
+                  "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+            for row in r[key]["rows"]:
+                if row.get("integrate_s") is None:
+                    L.append(f"| {row['N']} | crashed: {row.get('failure')} |||||||||||| ")
+                    continue
+                outcome = "ok" if not row["failure"] else row["failure"].split(":")[0]
+                err = "-" if row["error_at_T"] is None else f"{row['error_at_T']:.1e}"
+                L.append(f"| {row['N']} | {row['states']} | {row['jac_nnz']} | {row['block_nnz']} | "
+                         f"{row['late_phase_rate']:.3g} | {row['build_s']:.1f} | {row['integrate_s']:.1f} | "
+                         f"{row['nsteps']} | {1e6 * row['integrate_s'] / row['nsteps']:.0f} | "
+                         f"{row['max_rss_MiB']:.0f} | {row['closest_to_T']:.2g} | {err} | {outcome} |")
+            f = r[key].get("fit")
+            if f:
+                L += ["", f"Fitted exponents between N = {f['range'][0]} and {f['range'][1]} (completed runs): "
+                      f"integration time **N^{f['exponent_integration']:.2f}**, steps N^{f['exponent_steps']:.2f}, "
+                      f"time per step N^{f['exponent_per_step']:.2f}.", ""]
+            else:
+                L.append("")
+        L += ["Reading: the block scheme makes a step cost linear in N (the per-step column). What breaks the "
+              "full horizon at N = 100 and 200 is the closed loop, not the linear algebra: with the paper's gains "
+              "the late phase is stable only when every nonzero Laplacian eigenvalue lies in about (0.883, 7.12) "
+              "(docs/numerics.md), and random 4-regular graphs have lambda_2 = 0.64 and 0.61 and lambda_N = 7.34 "
+              "and 7.36 at N = 100 and 200. The scaled errors then grow like exp(0.06 s), the adaptation loop's "
+              "frequency grows with them, and the step size an accurate integrator can take shrinks "
+              "in proportion: per-segment step counts rise about 1.4x per segment until CVODES' step budget "
+              "runs out (both block schemes agree on this).", ""]
     if "solvers" in results:
-        L += ["## Newton solves: direct factorisation against matrix-free GMRES", "",
-              "| N | newton_scheme | linear_solver | integration [s] | steps | per step [us] |", "|---|---|---|---|---|---|"]
+        L += ["## Newton schemes and linear solvers (full horizon)", "",
+              "| N | newton_scheme | linear_solver | integration [s] | steps | per step [us] | outcome |",
+              "|---|---|---|---|---|---|---|"]
         for row in results["solvers"]["rows"]:
             per = 1e6 * row["integrate_s"] / row["nsteps"] if row.get("integrate_s") else float("nan")
+            outcome = "ok" if not row.get("failure") else str(row["failure"]).split(":")[0]
             L.append(f"| {row['N']} | {row.get('newton_scheme')} | {row.get('linear_solver')} | "
-                     f"{row.get('integrate_s', float('nan')):.1f} | {row.get('nsteps')} | {per:.0f} |")
-        L += ["", "Random regular graphs are expanders: any sparse factorisation of the Newton matrix fills in "
-              "(no small separators), so its cost per step grows superlinearly in N whatever the ordering. "
-              "GMRES without preconditioner needs only AD Jacobian-vector products and its cost per step is "
-              "linear in N. `lapacklu` (dense) was 8x slower than `csparse` at N = 26 in a probe; `ma27` is not "
-              "shipped with the CasADi wheel.", ""]
+                     f"{row.get('integrate_s', float('nan')):.1f} | {row.get('nsteps')} | {per:.0f} | {outcome} |")
+        L += ["", "direct: CVODES factorises the full Newton matrix; random regular graphs are expanders (no small "
+              "separators), so any sparse factorisation fills in and its cost per step grows superlinearly. "
+              "gmres: unpreconditioned, AD products only, step capped at krylov_max_step. block: GMRES "
+              "preconditioned by the factorised per-agent block diagonal (no fill), products exact. "
+              "block-direct: modified Newton with that block matrix (no Krylov iterations; converges while "
+              "the dropped graph coupling c w is small against 1 / (h gamma)).", ""]
     if "cycles" in results:
         r = results["cycles"]
         L += ["## Cycle graphs C_N with the paper's gains", "",

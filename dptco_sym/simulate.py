@@ -69,6 +69,9 @@ class SimulationSettings:
                                     #: on expander-like graphs, see docs/numerics.md)
     progress: bool = False          #: tqdm progress bar on stderr (shown after 2 s)
     jit: bool = False               #: compile the vector field to C (cached by expression hash)
+    atol_norm: bool = True          #: scaled method: atol acts as atol * max(1, max|X|) over each segment
+                                    #: (X at its start), i.e. components far below the largest scaled
+                                    #: error are controlled relative to it (docs/numerics.md)
 
     @classmethod
     def from_scenario(cls, sc, **overrides) -> "SimulationSettings":
@@ -289,10 +292,12 @@ def _segments(start: float, stop: float, breakpoints, n_segments: int, geometric
 
 
 def _segment_loop(F: ca.Function, x0: np.ndarray, bounds: np.ndarray, K: int, params, where, method: str,
-                  settings: SimulationSettings, desc: str):
+                  settings: SimulationSettings, desc: str, scale=None):
     """Call the normalised-segment integrator ``F`` once per segment [a, b] of ``bounds``.
 
     ``params(a, b)`` gives F's parameter vector and ``where(a, b, x)`` the text locating a failure.
+    With ``scale(x)``, F integrates ``x / rho`` with ``rho = scale(x)`` at the segment start passed
+    as its last parameter (so its absolute tolerance acts as ``atol * rho`` on x).
     Returns the output abscissae (K per segment, the segment end exact), the states, the
     accumulated statistics and the failure reason (None if every segment succeeded).
     """
@@ -301,8 +306,10 @@ def _segment_loop(F: ca.Function, x0: np.ndarray, bounds: np.ndarray, K: int, pa
     x = x0
     frac = np.linspace(0, 1, K + 1)[1:]
     for a, b in zip(bounds[:-1], bounds[1:]):
+        rho = 1.0 if scale is None else float(scale(x))
+        p = np.atleast_1d(params(a, b)) if scale is None else np.r_[params(a, b), rho]
         try:
-            res = np.asarray(F(x0=x, p=params(a, b))["xf"])
+            res = rho * np.asarray(F(x0=x / rho, p=p)["xf"])
         except RuntimeError as exc:
             failure = _readable(exc, where(a, b, x), method)
             break
@@ -323,6 +330,21 @@ def _segment_loop(F: ca.Function, x0: np.ndarray, bounds: np.ndarray, K: int, pa
 
 
 # --------------------------------------------------------------- pre-T phases
+def _norm_scale(x: np.ndarray) -> float:
+    return max(1.0, float(np.abs(x).max()))
+
+
+def scaled_segment_rhs(cl: ClosedLoop, settings: SimulationSettings):
+    """The mu-clock vector field on a normalised segment: ``dS * F(X)`` with parameter ``dS``, or, with
+    ``settings.atol_norm``, of ``Y = X / rho`` with parameters ``(dS, rho)``: ``dS * F(rho Y) / rho``."""
+    Xs = ca.SX.sym("X", cl.layout.n_scaled)
+    if not settings.atol_norm:
+        dS = ca.SX.sym("dS")
+        return Xs, dS, dS * cl.scaled(Xs)
+    par = ca.SX.sym("dS_rho", 2)
+    return Xs, par, par[0] * cl.scaled(par[1] * Xs) / par[1]
+
+
 def _run_scaled(cl: ClosedLoop, settings: SimulationSettings, t_eval_pre) -> dict:
     sch, g = cl.system.schedule, cl.gains
     T_end = sch.T + sch.t0
@@ -351,15 +373,14 @@ def _run_scaled(cl: ClosedLoop, settings: SimulationSettings, t_eval_pre) -> dic
     tau_b = tau_b[(tau_b > tau_stop) & (tau_b < sch.T)]
     bounds = _segments(0.0, s_stop, s_user + [float(x) for x in sch.s_of_remaining(tau_b)], settings.segments)
     K = settings.points_per_segment
-    Xs = ca.SX.sym("X", cl.layout.n_scaled)
-    dS = ca.SX.sym("dS")
-    F = _cvodes("scaled_cvodes", dS * cl.scaled(Xs), Xs, dS, settings, np.linspace(0, 1, K + 1)[1:],
+    Xs, dS, rhs = scaled_segment_rhs(cl, settings)
+    F = _cvodes("scaled_cvodes", rhs, Xs, dS, settings, np.linspace(0, 1, K + 1)[1:],
                 owner=cl.layout.scaled_owner())
     ell_slice = cl.layout.scaled_slices()["ell"]
     where = lambda a, b, x: (f"in the mu-clock segment s in [{a:.6g}, {b:.6g}] "
                              f"(T - t = {float(sch.tau_from_ell(x[ell_slice][0])):.3g})")
     s_arr, Xarr, stats, failure = _segment_loop(F, X0, bounds, K, lambda a, b: b - a, where, "scaled",
-                                                settings, "scaled")
+                                                settings, "scaled", scale=_norm_scale if settings.atol_norm else None)
     conv = cl.physical_from_scaled.map(len(Xarr))
     rem, varpi, v, y, qdot, tau, th = (np.asarray(a).T for a in conv(Xarr.T))
     rem = rem.ravel()

@@ -177,3 +177,14 @@ def test_newton_scheme_resolution():
         newton_scheme_for(SimulationSettings(newton_scheme="lu"), 10, True)
     with pytest.raises(ValueError, match="per-agent structure"):
         newton_scheme_for(SimulationSettings(newton_scheme="block"), 10, False)
+
+
+def test_atol_norm_is_a_change_of_variables(paper_system):
+    """atol_norm integrates X / rho (rho = max(1, max|X|) per segment): the trajectory must be the same,
+    and the step count must change (the option is not ignored)."""
+    on = simulate(paper_system, SimulationSettings(t_end=2.1, atol_norm=True), t_eval=[1.0, 1.9])
+    off = simulate(paper_system, SimulationSettings(t_end=2.1, atol_norm=False), t_eval=[1.0, 1.9])
+    for t in (1.0, 1.9):
+        np.testing.assert_allclose(on.y[on.at(t)], off.y[off.at(t)], atol=1e-9)
+    assert on.error_at_T < 1e-20 and off.error_at_T < 1e-20
+    assert on.stats["nsteps"] < 0.9 * off.stats["nsteps"]
