@@ -339,7 +339,8 @@ def write_markdown(results: dict) -> None:
         r = results["methods"]
         L += ["## Methods on the paper scenario", "",
               f"Tolerances: {r['tolerances']}. Error: max abs difference of y, varpi, v at t = 0.95 T = 1.9 s "
-              f"against the reference ({r['reference']}).", "",
+              f"against the reference ({r['reference']}). The scaled runs' atol acts relative to the largest scaled "
+              "error (`atol_norm`, docs/numerics.md).", "",
               "| run | wall [s] | reached T - t | steps | RHS evals | Jacobian evals | error at 0.95 T | outcome |",
               "|---|---|---|---|---|---|---|---|"]
         for row in r["rows"]:
@@ -385,14 +386,21 @@ def write_markdown(results: dict) -> None:
                       f"time per step N^{f['exponent_per_step']:.2f}.", ""]
             else:
                 L.append("")
-        L += ["Reading: the block scheme makes a step cost linear in N (the per-step column). What breaks the "
-              "full horizon at N = 100 and 200 is the closed loop, not the linear algebra: with the paper's gains "
-              "the late phase is stable only when every nonzero Laplacian eigenvalue lies in about (0.883, 7.12) "
-              "(docs/numerics.md), and random 4-regular graphs have lambda_2 = 0.64 and 0.61 and lambda_N = 7.34 "
-              "and 7.36 at N = 100 and 200. The scaled errors then grow like exp(0.06 s), the adaptation loop's "
-              "frequency grows with them, and the step size an accurate integrator can take shrinks "
-              "in proportion: per-segment step counts rise about 1.4x per segment until CVODES' step budget "
-              "runs out (both block schemes agree on this).", ""]
+        full = r.get("full", {}).get("rows", [])
+        done = [row for row in full if row.get("integrate_s") and not row.get("failure")]
+        if done and max(row["N"] for row in done) >= 200:
+            big = max(done, key=lambda row: row["N"])
+            L += [f"N = {big['N']} completes the issue's horizon: T - {big['closest_to_T']:.2g} reached, error at T "
+                  f"{big['error_at_T']:.1e}, {big['integrate_s']:.0f} s of integration.", ""]
+        L += ["Reading: the late-phase rate is positive from N = 26 on: with the paper's gains the late phase is "
+              "stable only when every nonzero Laplacian eigenvalue lies in about (0.883, 7.12) (docs/numerics.md), "
+              "and these graphs have lambda_2 about 0.6 and lambda_N about 7.3. The scaled errors grow (max |e~_r| "
+              "2.4e8 at N = 200) while the physical error still reaches zero. Before the absolute tolerance was "
+              "made relative to the largest scaled error (`atol_norm`), that growth made the integrator follow a "
+              "noise-level adaptation oscillation and N = 100 ran out of steps near T - 6e-7. Build time is "
+              "dominated by gcc compiling the generated C (block Newton library), which is cached by expression "
+              "hash: N = 52 and 100 found theirs in the cache from an earlier run (compiling took 36 s and 84 s "
+              "there), and the T - 1e-3 runs reuse the libraries of the T - 1e-9 runs.", ""]
     if "solvers" in results:
         L += ["## Newton schemes and linear solvers (full horizon)", "",
               "| N | newton_scheme | linear_solver | integration [s] | steps | per step [us] | outcome |",
@@ -443,7 +451,11 @@ def main() -> int:
     ap.add_argument("--scheme", default="auto")
     ap.add_argument("--closest", type=float, default=1e-9)
     ap.add_argument("--ns", type=lambda t: [int(x) for x in t.split(",")], help="network sizes for 'scaling'")
+    ap.add_argument("--report", action="store_true", help="only regenerate docs/benchmarks.md from results.json")
     args = ap.parse_args()
+    if args.report:
+        write_markdown(json.loads(RESULTS.read_text()))
+        return 0
     if args.case:
         print(json.dumps(scaling_case(args.case, bool(args.jit), args.ls, args.scheme, args.closest)))
         return 0
