@@ -394,7 +394,8 @@ def write_markdown(results: dict) -> None:
                   f"{big['error_at_T']:.1e}, {big['integrate_s']:.0f} s of integration.", ""]
         L += ["Reading: the late-phase rate is positive from N = 26 on: with the paper's gains the late phase is "
               "stable only when every nonzero Laplacian eigenvalue lies in about (0.883, 7.12) (docs/numerics.md), "
-              "and these graphs have lambda_2 about 0.6 and lambda_N about 7.3. The scaled errors grow (max |e~_r| "
+              "and these graphs have (lambda_2, lambda_N) = (1.22, 7.21), (0.74, 7.17), (0.64, 7.34) and (0.61, 7.36) "
+              "at N = 26, 52, 100 and 200. The scaled errors grow (max |e~_r| "
               "2.4e8 at N = 200) while the physical error still reaches zero. Before the absolute tolerance was "
               "made relative to the largest scaled error (`atol_norm`), that growth made the integrator follow a "
               "noise-level adaptation oscillation and N = 100 ran out of steps near T - 6e-7. Build time is "
