@@ -114,6 +114,10 @@ def cmd_simulate(args) -> int:
 
     system = _load(args.scenario)
     t_eval = _parse_t_eval(args.t_eval)
+    if (args.newton_scheme or "").startswith("block") and args.method != "scaled":
+        raise ScenarioError("command line", "--newton-scheme",
+                            "direct, gmres, bcgstab, tfqmr or auto with --method physical or rk4 (the block "
+                            "schemes use the scaled method's per-agent structure)", args.newton_scheme)
     settings = SimulationSettings.from_scenario(system.scenario, method=args.method,
                                                 physical_stop=args.stop_distance, progress=not args.quiet,
                                                 rk4_step=args.h, max_num_steps=args.max_steps,

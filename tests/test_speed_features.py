@@ -188,3 +188,9 @@ def test_atol_norm_is_a_change_of_variables(paper_system):
         np.testing.assert_allclose(on.y[on.at(t)], off.y[off.at(t)], atol=1e-9)
     assert on.error_at_T < 1e-20 and off.error_at_T < 1e-20
     assert on.stats["nsteps"] < 0.9 * off.stats["nsteps"]
+
+
+def test_cli_block_scheme_with_physical_method_is_a_usage_error(tmp_path):
+    res = run_cli("simulate", PAPER, "--out", tmp_path / "o", "--method", "physical", "--newton-scheme", "block")
+    assert res.returncode == 2
+    assert "--newton-scheme" in res.stderr and "scaled" in res.stderr and "Traceback" not in res.stderr
