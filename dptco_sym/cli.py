@@ -240,7 +240,7 @@ def build_parser() -> argparse.ArgumentParser:
                    choices=["auto", "direct", "block", "block-direct", "gmres", "bcgstab", "tfqmr"],
                    help="Newton linear algebra: direct factorisation, block (GMRES preconditioned by the "
                         "per-agent block diagonal, compiled), block-direct, or unpreconditioned Krylov "
-                        "(default auto: direct below 200 states, block from there)")
+                        "(default auto: direct below 200 states, block-direct from there)")
     s.add_argument("--quiet", action="store_true", help="no progress bar")
     s.set_defaults(func=cmd_simulate)
 

@@ -48,7 +48,8 @@ def _library(name: str, key: str, functions: list[ca.Function], compiler: str | 
     """Path of the compiled library holding ``functions`` (built unless cached under ``key``)."""
     cc = find_compiler(compiler)
     if not cc:
-        raise ComputationError("jit: no C compiler found (install gcc or set CC), or run without --jit")
+        raise ComputationError("no C compiler found (install gcc or set CC): --jit and the block Newton "
+                               "schemes compile C; run without --jit, or with --newton-scheme direct or gmres")
     lib = cache_dir() / f"{name}_{key}.so"
     if not lib.exists():
         with tempfile.TemporaryDirectory() as tmp:

@@ -65,7 +65,7 @@ class SimulationSettings:
                                     #: AD products, per-agent block-diagonal preconditioner; compiled)
                                     #: | block-direct (modified Newton with that matrix) | gmres |
                                     #: bcgstab | tfqmr (matrix-free, unpreconditioned). auto: direct
-                                    #: below KRYLOV_FROM states, block from there (direct factors fill
+                                    #: below KRYLOV_FROM states, block-direct from there (direct factors fill
                                     #: on expander-like graphs, see docs/numerics.md)
     progress: bool = False          #: tqdm progress bar on stderr (shown after 2 s)
     jit: bool = False               #: compile the vector field to C (cached by expression hash)
@@ -184,9 +184,9 @@ NEWTON_SCHEMES = ("auto", "direct", "block", "block-direct", "gmres", "bcgstab",
 def newton_scheme_for(settings: SimulationSettings, n_states: int, blockable: bool) -> str:
     """The Newton linear-algebra scheme a run uses (``settings.newton_scheme`` with auto resolved).
 
-    auto: ``direct`` below KRYLOV_FROM states; from there ``block`` (GMRES preconditioned by the
-    per-agent block diagonal, compiled) when the formulation has an agent structure and a C compiler
-    is present, plain ``gmres`` otherwise (docs/numerics.md, "Large networks").
+    auto: ``direct`` below KRYLOV_FROM states; from there ``block-direct`` (modified Newton with the
+    per-agent block-diagonal matrix, compiled) when the formulation has an agent structure and a C
+    compiler is present, plain ``gmres`` otherwise (docs/numerics.md, "Linear algebra").
     """
     scheme = settings.newton_scheme
     if scheme not in NEWTON_SCHEMES:
@@ -196,7 +196,7 @@ def newton_scheme_for(settings: SimulationSettings, n_states: int, blockable: bo
             return "direct"
         from .jit import find_compiler
 
-        return "block" if blockable and find_compiler() else "gmres"
+        return "block-direct" if blockable and find_compiler() else "gmres"
     if scheme.startswith("block") and not blockable:
         raise ValueError(f"newton_scheme {scheme!r} needs the scaled method's per-agent structure; "
                          "use direct or gmres with this method")

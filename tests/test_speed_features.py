@@ -172,7 +172,7 @@ def test_newton_scheme_resolution():
     assert newton_scheme_for(auto, KRYLOV_FROM - 1, True) == "direct"
     assert newton_scheme_for(auto, KRYLOV_FROM, False) == "gmres"   # no agent structure: plain Krylov
     if shutil.which("gcc"):
-        assert newton_scheme_for(auto, KRYLOV_FROM, True) == "block"
+        assert newton_scheme_for(auto, KRYLOV_FROM, True) == "block-direct"
     with pytest.raises(ValueError, match="newton_scheme"):
         newton_scheme_for(SimulationSettings(newton_scheme="lu"), 10, True)
     with pytest.raises(ValueError, match="per-agent structure"):
