@@ -358,8 +358,8 @@ def write_markdown(results: dict) -> None:
         L += ["## Scaling over N (random 4-regular graphs, scaled method, newton_scheme auto)", "",
               "Seeded random 4-regular graphs, the paper's gains and objective without formation, initial positions "
               "uniform in [-3, 3]^2 (seeded), theta_hat(t0) = [2, 2, 2]. newton_scheme auto: direct sparse QR "
-              "below 200 states (N = 6), `block` from there: GMRES with exact AD Jacobian-vector products, "
-              "preconditioned by the per-agent block diagonal (compiled; its compile time is in the build column). "
+              "below 200 states (N = 6), `block-direct` from there: modified Newton with the per-agent block-diagonal "
+              "matrix (compiled; its compile time is in the build column). "
               "Late-phase rate: largest real part of the linearised mu-clock loop (`dptco_sym.linear`); "
               "positive means the scaled errors grow like exp(rate s).", ""]
         for key, title in (("full", "to T - 1e-9 (the issue's horizon)"), ("short", "to T - 1e-3")):
@@ -399,9 +399,8 @@ def write_markdown(results: dict) -> None:
               "2.4e8 at N = 200) while the physical error still reaches zero. Before the absolute tolerance was "
               "made relative to the largest scaled error (`atol_norm`), that growth made the integrator follow a "
               "noise-level adaptation oscillation and N = 100 ran out of steps near T - 6e-7. Build time is "
-              "dominated by gcc compiling the generated C (block Newton library), which is cached by expression "
-              "hash: N = 52 and 100 found theirs in the cache from an earlier run (compiling took 36 s and 84 s "
-              "there), and the T - 1e-3 runs reuse the libraries of the T - 1e-9 runs.", ""]
+              "dominated by gcc compiling the generated C (block Newton library) into an empty cache; the library is "
+              "cached by expression hash, so the T - 1e-3 runs reuse those of the T - 1e-9 runs.", ""]
     if "solvers" in results:
         L += ["## Newton schemes and linear solvers (full horizon)", "",
               "| N | newton_scheme | linear_solver | integration [s] | steps | per step [us] | outcome |",
