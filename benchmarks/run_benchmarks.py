@@ -192,13 +192,13 @@ def scaling_case(N: int, jit: bool, linear_solver: str, newton_scheme: str = "au
     cl = ClosedLoop(system)
     settings = SimulationSettings(t_end=system.schedule.T + 0.5, jit=jit, linear_solver=linear_solver,
                                   newton_scheme=newton_scheme, closest=closest)
-    X, dS, rhs = scaled_segment_rhs(cl, settings)   # the expression simulate() integrates
-    J = ca.jacobian(rhs, X)
+    X, dS, rhs = scaled_segment_rhs(cl)   # the expression simulate() integrates
     scheme = newton_scheme_for(settings, X.numel(), True)
-    block_nnz = agent_block_jacobian(rhs, X, cl.layout.scaled_owner()).nnz()
     if scheme.startswith("block") or jit:   # compile now, so that build and integration stay apart
         _cvodes("scaled_cvodes", rhs, X, dS, settings, np.array([1.0]), owner=cl.layout.scaled_owner())
     build = time.perf_counter() - t0
+    J = ca.jacobian(rhs, X)   # diagnostics, outside the build time
+    block_nnz = agent_block_jacobian(rhs, X, cl.layout.scaled_owner()).nnz()
     rate = late_phase_rate(cl)
     t0 = time.perf_counter()
     try:

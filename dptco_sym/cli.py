@@ -177,9 +177,7 @@ def cmd_batch(args) -> int:
 
 
 def cmd_certify(args) -> int:
-    from .certify import certify, write_report
-
-    from .certify import GAIN_NAMES
+    from .certify import GAIN_NAMES, certify, write_report
 
     which = tuple(x.strip() for x in args.frontier_gains.split(",") if x.strip())
     if not which or set(which) - set(GAIN_NAMES):

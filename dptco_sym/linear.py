@@ -38,7 +38,7 @@ def late_phase_spectrum(cl: ClosedLoop, ell: float = ELL_LATE) -> np.ndarray:
 
 def late_phase_rate(cl: ClosedLoop, ell: float = ELL_LATE) -> float:
     """Largest real part of :func:`late_phase_spectrum`: > 0 means growing scaled errors."""
-    return float(late_phase_spectrum(cl, ell).real.max())
+    return late_phase(cl, ell).rate
 
 
 @dataclass(frozen=True)
@@ -57,6 +57,7 @@ class LatePhase:
 
 
 def late_phase(cl: ClosedLoop, ell: float = ELL_LATE) -> LatePhase:
+    """The growth rate of :func:`late_phase_spectrum` with its floating-point accuracy."""
     A = _late_jacobian(cl, ell)
     return LatePhase(float(np.linalg.eigvals(A).real.max()),
                      float(100 * np.finfo(float).eps * np.linalg.norm(A, 1)))

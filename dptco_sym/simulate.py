@@ -334,13 +334,14 @@ def _norm_scale(x: np.ndarray) -> float:
     return max(1.0, float(np.abs(x).max()))
 
 
-def scaled_segment_rhs(cl: ClosedLoop, settings: SimulationSettings):
-    """The mu-clock vector field on a normalised segment: ``dS * F(X)`` with parameter ``dS``, or, with
-    ``settings.atol_norm``, of ``Y = X / rho`` with parameters ``(dS, rho)``: ``dS * F(rho Y) / rho``."""
+def _unit_scale(x: np.ndarray) -> float:
+    return 1.0
+
+
+def scaled_segment_rhs(cl: ClosedLoop):
+    """The mu-clock vector field of ``Y = X / rho`` on a normalised segment, parameters ``(dS, rho)``:
+    ``dS * F(rho Y) / rho`` (rho = 1 unless ``settings.atol_norm``)."""
     Xs = ca.SX.sym("X", cl.layout.n_scaled)
-    if not settings.atol_norm:
-        dS = ca.SX.sym("dS")
-        return Xs, dS, dS * cl.scaled(Xs)
     par = ca.SX.sym("dS_rho", 2)
     return Xs, par, par[0] * cl.scaled(par[1] * Xs) / par[1]
 
@@ -373,14 +374,14 @@ def _run_scaled(cl: ClosedLoop, settings: SimulationSettings, t_eval_pre) -> dic
     tau_b = tau_b[(tau_b > tau_stop) & (tau_b < sch.T)]
     bounds = _segments(0.0, s_stop, s_user + [float(x) for x in sch.s_of_remaining(tau_b)], settings.segments)
     K = settings.points_per_segment
-    Xs, dS, rhs = scaled_segment_rhs(cl, settings)
+    Xs, dS, rhs = scaled_segment_rhs(cl)
     F = _cvodes("scaled_cvodes", rhs, Xs, dS, settings, np.linspace(0, 1, K + 1)[1:],
                 owner=cl.layout.scaled_owner())
     ell_slice = cl.layout.scaled_slices()["ell"]
     where = lambda a, b, x: (f"in the mu-clock segment s in [{a:.6g}, {b:.6g}] "
                              f"(T - t = {float(sch.tau_from_ell(x[ell_slice][0])):.3g})")
     s_arr, Xarr, stats, failure = _segment_loop(F, X0, bounds, K, lambda a, b: b - a, where, "scaled",
-                                                settings, "scaled", scale=_norm_scale if settings.atol_norm else None)
+                                                settings, "scaled", scale=_norm_scale if settings.atol_norm else _unit_scale)
     conv = cl.physical_from_scaled.map(len(Xarr))
     rem, varpi, v, y, qdot, tau, th = (np.asarray(a).T for a in conv(Xarr.T))
     rem = rem.ravel()

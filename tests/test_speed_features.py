@@ -149,8 +149,8 @@ def test_block_newton_jacobian_is_the_agent_block_and_products_are_exact(tmp_pat
     v = np.random.default_rng(0).normal(size=X.numel())
     jv = np.array(F.get_function("jtimesF")(0, x0, [], 1.0, [], v, [])[0]).ravel()
     np.testing.assert_allclose(jv, J_exact @ v, rtol=1e-12, atol=1e-12)   # exact, not the block matrix
-    assert agent_block_jacobian(rhs, X, owner).nnz() == np.count_nonzero(
-        np.array(ca.DM(agent_block_jacobian(rhs, X, owner).sparsity(), 1)))
+    J_block = np.array(ca.Function("Jb", [X, dS], [agent_block_jacobian(rhs, X, owner)])(x0, 1.0))
+    np.testing.assert_array_equal(J_used, J_block)   # the integrator factorises exactly this matrix
 
 
 @pytest.mark.skipif(shutil.which("gcc") is None, reason="gcc not installed")
