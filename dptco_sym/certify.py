@@ -1,17 +1,18 @@
-"""``dptco certify``: check the paper's claims on a scenario (CONTRACT.md, certify).
+"""``dptco certify``: check the paper's claims on a scenario.
 
 Claims checked (each with the paper label, how it was checked, the printed value,
 a corrected value where the printed one fails, and a witness state):
 
-* ``U_equals_V`` (eq:U vs eq:V): symbolic, SymPy;
+* ``U_equals_V`` (eq:V against eq:U): symbolic, SymPy; the proof uses U, the typo is in eq:V;
 * ``U_lower``, ``U_upper`` (delta_low, delta_bar of eq:delta): exact eigenvalues of U's
   quadratic form on the reachable subspace sum_i e~_v^i = 0;
 * ``W_lower``, ``W_upper`` (eps_low, eps_bar): exact given Property 3 (Lambda_s = diag(I, M, I));
-* ``dot_U`` (eq:dot_U), ``dot_W`` (eq:dot_W) for the scenario's gains: random sampling and
-  multi-start Ipopt over bounded reachable states;
-* the same two inequalities along the simulated trajectory (slacks), and
+* ``dot_U`` (eq:dot_U), ``dot_W`` (eq:dot_W) for the scenario's gains, as printed and in their
+  corrected forms: random sampling and multi-start Ipopt over bounded reachable states;
+* ``tau_bounded`` (eq:bound_pi): the torque exponent near T from the late-phase linearisation;
+* the same inequalities along the simulated trajectory (slacks), and
 * the empirical gain frontier: the smallest common factor on (c, k1, k2, sigma) that still
-  converges at T, against the certified design of ``dptco design``.
+  converges at T, against the design of ``dptco design`` (corrected conditions).
 """
 from __future__ import annotations
 
@@ -31,16 +32,20 @@ from .lyapunov import (LyapunovConstants, LyapunovFunctions, U_matrix, falsify, 
                        symbolic_lyapunov)
 from .simulate import SimulationResult, SimulationSettings, simulate
 from .system import Gains, NetworkedSystem
-from .verify import Verification, problem_constants, verify_gains
+from .verify import Verification, problem_constants, verdict_lines, verify_gains
 
 
 def lyapunov_constants(v: Verification, gains: Gains, system: NetworkedSystem) -> LyapunovConstants:
+    """The constants of (eq:con1), (eq:con2), printed and corrected, for one gain vector."""
     c = v.constants
+    corr = v.corrected
     return LyapunovConstants(
         c_star=c["c_star"], c_Delta=c["c_Delta"], c_s=c["c_s"],
         k_tilde=float(v.conditions["small_gain"]["k_tilde"]), delta=c["delta"], delta_bar=c["delta_bar"],
         delta_low=c["delta_low"], eps_bar=c["eps_bar"], eps_low=c["eps_low"],
-        sigma_max=float(gains.sigma.max()), theta_norm2=float(np.sum(system.theta**2)))
+        sigma_max=float(gains.sigma.max()), theta_norm2=float(np.sum(system.theta**2)),
+        c_star_corrected=corr.constants["c_star"],
+        k_tilde_corrected=float(corr.conditions["small_gain"]["k_tilde"]))
 
 
 def _claim(name, label, holds, checked_by, printed, corrected, witness=None, **extra) -> dict:
@@ -138,21 +143,42 @@ class CertifyReport:
     slacks: dict | None = field(default=None, repr=False)
     late_phase: dict = field(default_factory=dict)
 
+    @property
+    def paper_certified(self) -> bool:
+        return self.verification.paper_certified
+
     def to_dict(self) -> dict:
         return {"claims": self.claims, "trajectory": self.trajectory, "frontier": self.frontier,
-                "certified": self.certified, "late_phase": self.late_phase}
+                "certified": self.certified, "paper_certified": self.paper_certified,
+                "corrected": self.verification.corrected.to_dict(), "late_phase": self.late_phase}
 
     def summary_text(self) -> str:
-        lines = [f"{'claim':<12}{'label':<16}{'holds':<7}{'checked by':<15}{'printed':>12}{'corrected':>12}"]
+        fmt = lambda x: "-" if x is None else f"{x:.4g}"
+        lines = [f"{'claim':<13}{'label':<14}{'holds':<7}{'checked by':<15}{'printed':>12}{'corrected':>12}"]
+        ineqs = []
         for c in self.claims:
-            pr = "-" if c["printed"] is None else f"{c['printed']:.4g}"
-            co = "-" if c["corrected"] is None else f"{c['corrected']:.4g}"
-            lines.append(f"{c['name']:<12}{c['label']:<16}{'yes' if c['holds'] else 'NO':<7}{c['checked_by']:<15}"
-                         f"{pr:>12}{co:>12}")
+            if c["name"] in INEQUALITY_CLAIMS:
+                ineqs.append(c)
+                continue
+            lines.append(f"{c['name']:<13}{c['label']:<14}{'yes' if c['holds'] else 'NO':<7}{c['checked_by']:<15}"
+                         f"{fmt(c['printed']):>12}{fmt(c['corrected']):>12}")
+        if ineqs:
+            lines += ["", f"{'inequality':<13}{'label':<14}{'as printed':<12}{'worst violation':>16}"
+                          f"{'corrected':>11}{'worst violation':>16}  checked by"]
+            for c in ineqs:
+                yes = lambda h: "holds" if h else "FAILS"
+                lines.append(f"{c['name']:<13}{c['label']:<14}{yes(c['holds']):<12}"
+                             f"{fmt(c['worst_violation_printed']):>16}{yes(c['corrected_holds']):>11}"
+                             f"{fmt(c['worst_violation_corrected']):>16}  {c['checked_by']}")
         t = self.trajectory
         lines.append("")
-        lines.append(f"along the trajectory: min slack of eq:dot_U {t['dot_U_min_slack']:.4g}, "
-                     f"of eq:dot_W {t['dot_W_min_slack']:.4g}; converged: {t.get('converged')}")
+        if t.get("dot_U_min_slack") is not None:
+            lines.append(f"along the trajectory: min slack of eq:dot_U {t['dot_U_min_slack']:.4g} "
+                         f"(corrected {fmt(t.get('dot_U_corrected_min_slack'))}), of eq:dot_W "
+                         f"{t['dot_W_min_slack']:.4g} (corrected {fmt(t.get('dot_W_corrected_min_slack'))}); "
+                         f"converged: {t.get('converged')}")
+        else:
+            lines.append(f"along the trajectory: no trajectory ({t.get('failure', 'simulation failed')})")
         f = self.frontier
         if f.get("scale") is not None:
             lines.append(f"gain frontier: scale {f['scale']:.4g}; certified / frontier = 10^"
@@ -162,25 +188,18 @@ class CertifyReport:
         if lp.get("rate") is not None:
             lines.append(f"late-phase linearisation: growth rate {lp['rate']:.4g} "
                          f"(accuracy {lp['accuracy']:.2g}): {lp['verdict']}")
-        lines.append(f"scenario gains certified by DC1-DC4: {self.certified}")
+        lines += verdict_lines(self.verification)
         return "\n".join(lines)
 
 
-def certify(system: NetworkedSystem, *, samples: int = 3000, starts: int = 6, radius: float = 10.0,
-            with_frontier: bool = True, frontier_gains: tuple[str, ...] = GAIN_NAMES,
-            progress: bool = False) -> CertifyReport:
-    """Run every check on a scenario's own gains (see the module docstring)."""
-    pc = problem_constants(system)
-    gains = system.gains
-    v = verify_gains(pc, gains)
-    lc = lyapunov_constants(v, gains, system)
-    cl = ClosedLoop(system, gains)
-    lf = LyapunovFunctions(cl, lc)
+#: claims that are inequalities along the closed loop, checked for the printed and corrected forms
+INEQUALITY_CLAIMS = ("dot_U", "dot_W")
+
+
+def _claims_U(system: NetworkedSystem, pc) -> list[dict]:
+    """U = V (eq:V vs eq:U, symbolic) and the sandwich bounds of U on psi_1 = 0 (exact eigenvalues)."""
     N, n = system.N, system.n
     L = system.graph.laplacian
-    claims = []
-
-    # U = V (symbolic)
     if N * n <= 24:
         sym = symbolic_lyapunov(L, n, pc.delta)
         diff_zero = sym.U_minus_V == 0
@@ -199,10 +218,10 @@ def certify(system: NetworkedSystem, *, samples: int = 3000, starts: int = 6, ra
         e[n] = -1.0
         wit = {"e_r": e.tolist(), "U": float(e @ U_matrix(L, n, pc.delta) @ e),
                "V": float(e @ U_matrix(L, n, pc.delta, 1.0) @ e)}
-    claims.append(_claim("U_equals_V", "eq:U", diff_zero, how, 0.5, 1.0, wit,
-                         note=note + "; printed/corrected: the weight of Lambda_r2 in U for U = V"))
-
-    # sandwich bounds of U on the reachable subspace
+    claims = [_claim("U_equals_V", "eq:V", diff_zero, how, 1.0, 0.5, wit,
+                     note=note + "; the appendix differentiates V2 as (xi + psi)'(xi_dot + psi_dot), the "
+                     "derivative of ||xi + psi||^2 / 2, so the proof uses U of eq:U and the typo is in eq:V. "
+                     "printed/corrected: the weight of V2 = ||xi + psi||^2 in V")]
     B = reachable_basis(N, n)
     P = U_matrix(L, n, pc.delta)
     ev, vec = np.linalg.eigh(B.T @ P @ B)
@@ -212,90 +231,166 @@ def certify(system: NetworkedSystem, *, samples: int = 3000, starts: int = 6, ra
                          None if lo_ok else {"e_r": (B @ vec[:, 0]).tolist()}))
     claims.append(_claim("U_upper", "eq:delta", hi_ok, "exact", pc.delta_bar, ev[-1],
                          None if hi_ok else {"e_r": (B @ vec[:, -1]).tolist()},
-                         note="largest eigenvalue of U's quadratic form with sum_i e~_v^i = 0"))
+                         closed_form=pc.delta_bar_sharp,
+                         note="largest eigenvalue of U's quadratic form with sum_i e~_v^i = 0; corrected: "
+                              "delta_bar', the largest eigenvalue of the per-mode forms"))
+    return claims
 
-    # sandwich bounds of W: eigenvalues of Lambda_s = {1} u eig(M(q)) over the box (Property 3)
-    claims.append(_claim("W_lower", "eq:delta", pc.eps_low <= min(1.0, float(pc.k_m_low.min())) * (1 + 1e-12),
-                         "exact", pc.eps_low, min(1.0, float(pc.k_m_low.min())),
-                         note="Lambda_s = diag(I, M(q), I); k_mlow from Property 3"))
-    claims.append(_claim("W_upper", "eq:delta", pc.eps_bar >= max(1.0, float(pc.k_m_bar.max())) * (1 - 1e-12),
-                         "exact", pc.eps_bar, max(1.0, float(pc.k_m_bar.max()))))
 
-    # Lemma 3 inequalities: falsifier
-    fU = falsify(lf, "dot_U", samples=samples, starts=starts, radius=radius)
-    fW = falsify(lf, "dot_W", samples=samples, starts=starts, radius=radius)
-    fWh = falsify(lf, "dot_W", samples=samples, starts=starts, radius=radius, derivative="dW_half",
-                  rhs="rhs_W_half")
-    hyp = "DC1-DC4 hold for these gains" if v.certified else \
-        "DC1-DC4 do not hold for these gains, so Lemma 3 does not promise the inequality"
-    claims.append(_claim("dot_U", "eq:dot_U", fU.holds, "sampled+ipopt", fU.worst_violation, None, fU.witness,
-                         relative_violation=fU.worst_relative, samples=fU.n_samples, starts=fU.n_starts,
-                         note=f"max of dU/ds - (-c* U + c_Delta W) over tried states; {hyp}"))
-    claims.append(_claim("dot_W", "eq:dot_W", fW.holds, "sampled+ipopt", fW.worst_violation,
-                         fWh.worst_violation, fW.witness, relative_violation=fW.worst_relative,
-                         corrected_holds=fWh.holds, samples=fW.n_samples, starts=fW.n_starts,
-                         note="printed: W with ||theta~||^2; with varsigma = 2 mu^(2 iota-2) Omega' (...) the "
-                              "cross terms 2 e~_s2' mu^(iota-1) Omega theta~ and -4 theta~' mu^(iota-1) Omega' e~_s2 "
-                              "do not cancel. corrected: W with ||theta~||^2 / 2, where they cancel, and "
-                              f"sigma_max ||theta||^2 / 2; {hyp}"))
+def _claims_W(pc) -> list[dict]:
+    """Sandwich bounds of W: eigenvalues of Lambda_s = {1} u eig(M(q)) over the box (Property 3)."""
+    k_low = pc.k_m_low if pc.k_m_low_proven is None else pc.k_m_low_proven
+    proven = "proven" if pc.property_3_proven else "sampled"
+    return [
+        _claim("W_lower", "eq:delta", pc.eps_low <= min(1.0, float(pc.k_m_low.min())) * (1 + 1e-12),
+               "exact", pc.eps_low, pc.eps_low_corrected,
+               note=f"Lambda_s = diag(I, M(q), I); k_mlow from Property 3 ({proven}). corrected: the lower "
+                    f"constant of W' = ||e~_s1||^2 + e~_s2' M e~_s2 + ||theta~||^2 / 2, min(1/2, min_i k_mlow^i) "
+                    f"= {min(0.5, float(np.min(k_low))):.6g}"),
+        _claim("W_upper", "eq:delta", pc.eps_bar >= max(1.0, float(pc.k_m_bar.max())) * (1 - 1e-12),
+               "exact", pc.eps_bar, max(1.0, float(pc.k_m_bar_for("corrected").max())),
+               note=f"k_mbar from Property 3 ({proven})"),
+    ]
 
-    # along the trajectory
+
+def _claims_lemma3(lf: LyapunovFunctions, v: Verification, samples: int, starts: int, radius: float) -> list[dict]:
+    """(eq:dot_U) and (eq:dot_W) by the falsifier, as printed and in the corrected forms."""
+    kw = {"samples": samples, "starts": starts, "radius": radius}
+    fU = falsify(lf, "dot_U", **kw)
+    fUc = falsify(lf, "dot_U", rhs="rhs_U_corrected", **kw)
+    fW = falsify(lf, "dot_W", **kw)
+    fWh = falsify(lf, "dot_W", derivative="dW_half", rhs="rhs_W_half", **kw)
+    hyp = ("the corrected DC1-DC4 hold for these gains" if all(
+        v.corrected.conditions[k]["holds"] for k in ("DC1", "DC2", "DC3", "DC4", "small_gain")) else
+        "the corrected DC1-DC4 do not hold for these gains, so Lemma 3 does not promise the inequality")
+
+    def ineq(name, label, printed, corrected, note):
+        return _claim(name, label, printed.holds, "sampled+ipopt", printed.worst_violation,
+                      corrected.worst_violation, printed.witness,
+                      worst_violation_printed=printed.worst_violation,
+                      worst_violation_corrected=corrected.worst_violation,
+                      corrected_holds=corrected.holds, corrected_witness=corrected.witness,
+                      relative_violation=printed.worst_relative, samples=printed.n_samples,
+                      starts=printed.n_starts, note=note + f"; {hyp}")
+
+    return [
+        ineq("dot_U", "eq:dot_U", fU, fUc,
+             "worst violation = max over tried states of dU/ds minus the right-hand side. printed: "
+             "-c* U + c_Delta W; corrected: -c*' U + c_Delta ||e~_s1||^2 with c*' = c / (2 delta_bar') - 2 iota b~"),
+        ineq("dot_W", "eq:dot_W", fW, fWh,
+             "printed: W with ||theta~||^2; with varsigma = 2 mu^(2 iota-2) Omega' (...) the cross terms "
+             "2 e~_s2' mu^(iota-1) Omega theta~ and -4 theta~' mu^(iota-1) Omega' e~_s2 do not cancel. "
+             "corrected: W' with ||theta~||^2 / 2, where they cancel, and sigma_max ||theta||^2 / 2"),
+    ]
+
+
+def _trajectory(system: NetworkedSystem, lf: LyapunovFunctions):
+    """The scenario's run and the slacks of Lemma 3 along it."""
     sim, slacks, traj = None, None, {}
     try:
         sim = simulate(system, SimulationSettings.from_scenario(system.scenario))
     except ComputationError as exc:
         sim = exc.partial
         traj["failure"] = exc.reason
-    if sim is not None and sim.scaled.get("X") is not None:
-        Xs = sim.scaled["X"]
-        slacks = lf.along(Xs)
-        pre_t = sim.t[: len(Xs)]
-        slacks["t"] = pre_t
-        ok, why = converged(sim)
-        traj.update({"dot_U_min_slack": float(slacks["slack_U"].min()),
-                     "dot_W_min_slack": float(slacks["slack_W"].min()),
-                     "dot_U_holds_along": bool(slacks["slack_U"].min() >= 0),
-                     "dot_W_holds_along": bool(slacks["slack_W"].min() >= 0),
-                     "dot_U_violated_fraction": float(np.mean(slacks["slack_U"] < 0)),
-                     "dot_W_violated_fraction": float(np.mean(slacks["slack_W"] < 0)),
-                     "converged": ok, "convergence": why, "error_at_T": sim.error_at_T})
-    else:
+    if sim is None or sim.scaled.get("X") is None:
         traj.update({"dot_U_min_slack": None, "dot_W_min_slack": None})
+        return sim, slacks, traj
+    slacks = lf.along(sim.scaled["X"])
+    slacks["t"] = sim.t[: len(sim.scaled["X"])]
+    ok, why = converged(sim)
+    traj.update({"dot_U_min_slack": float(slacks["slack_U"].min()),
+                 "dot_W_min_slack": float(slacks["slack_W"].min()),
+                 "dot_U_corrected_min_slack": float(slacks["slack_U_corrected"].min()),
+                 "dot_W_corrected_min_slack": float(slacks["slack_W_corrected"].min()),
+                 "dot_U_holds_along": bool(slacks["slack_U"].min() >= 0),
+                 "dot_W_holds_along": bool(slacks["slack_W"].min() >= 0),
+                 "dot_U_violated_fraction": float(np.mean(slacks["slack_U"] < 0)),
+                 "dot_W_violated_fraction": float(np.mean(slacks["slack_W"] < 0)),
+                 "converged": ok, "convergence": why, "error_at_T": sim.error_at_T})
+    return sim, slacks, traj
 
-    # certified design and frontier
-    design = None
+
+def _design_and_frontier(system: NetworkedSystem, pc, with_frontier: bool, frontier_gains, progress: bool):
+    """The default (corrected-conditions) design and the gain frontier of the scenario's gains."""
     try:
         d = design_gains(pc, DesignSettings())
-        design = d.to_dict()
-        cert_gains = d.gains
+        design, cert_gains = d.to_dict(), d.gains
     except ComputationError as exc:
-        cert_gains = None
-        design = {"error": exc.reason}
+        design, cert_gains = {"error": exc.reason}, None
     front = {"scale": None, "certified_over_frontier_log10": None}
-    if with_frontier:
-        bar = None
-        if progress:
-            import sys
+    if not with_frontier:
+        return design, front
+    bar = None
+    if progress:
+        import sys
 
-            from tqdm import tqdm
+        from tqdm import tqdm
 
-            bar = tqdm(total=10, desc="frontier bisection", unit="run", delay=2.0, file=sys.stderr, leave=False)
-        fr = frontier(system, which=tuple(frontier_gains), progress=bar.update if bar else None)
-        if bar:
-            bar.close()
-        front.update(fr)
-        if fr.get("scale") is not None and cert_gains is not None:
-            fg = gains.scaled(fr["scale"], tuple(frontier_gains))
-            ratios = {"c": cert_gains.c / fg.c, "k1": float(np.max(cert_gains.k1 / fg.k1)),
-                      "k2": float(np.max(cert_gains.k2 / fg.k2)),
-                      "sigma": float(np.max(cert_gains.sigma / fg.sigma))}
-            front["ratios_log10"] = {k: math.log10(r) for k, r in ratios.items()}
-            front["certified_over_frontier_log10"] = max(front["ratios_log10"].values())
-    return CertifyReport(claims, traj, front, bool(v.certified), v, design, sim, slacks,
-                         _late_phase(system, gains))
+        bar = tqdm(total=10, desc="frontier bisection", unit="run", delay=2.0, file=sys.stderr, leave=False)
+    fr = frontier(system, which=tuple(frontier_gains), progress=bar.update if bar else None)
+    if bar:
+        bar.close()
+    front.update(fr)
+    if fr.get("scale") is not None and cert_gains is not None:
+        fg = system.gains.scaled(fr["scale"], tuple(frontier_gains))
+        ratios = {"c": cert_gains.c / fg.c, "k1": float(np.max(cert_gains.k1 / fg.k1)),
+                  "k2": float(np.max(cert_gains.k2 / fg.k2)),
+                  "sigma": float(np.max(cert_gains.sigma / fg.sigma))}
+        front["ratios_log10"] = {k: math.log10(r) for k, r in ratios.items()}
+        front["certified_over_frontier_log10"] = max(front["ratios_log10"].values())
+    return design, front
+
+
+def certify(system: NetworkedSystem, *, samples: int = 3000, starts: int = 6, radius: float = 10.0,
+            with_frontier: bool = True, frontier_gains: tuple[str, ...] = GAIN_NAMES,
+            progress: bool = False) -> CertifyReport:
+    """Run every check on a scenario's own gains (see the module docstring)."""
+    pc = problem_constants(system)
+    gains = system.gains
+    v = verify_gains(pc, gains)
+    lf = LyapunovFunctions(ClosedLoop(system, gains), lyapunov_constants(v, gains, system))
+    late = _late_phase(system, gains)
+    claims = _claims_U(system, pc) + _claims_W(pc) + _claims_lemma3(lf, v, samples, starts, radius)
+    claims.append(tau_bounded_claim(system, gains, late))
+    sim, slacks, traj = _trajectory(system, lf)
+    design, front = _design_and_frontier(system, pc, with_frontier, frontier_gains, progress)
+    return CertifyReport(claims, traj, front, bool(v.certified), v, design, sim, slacks, late)
 
 
 LATE_PHASE_MAX_STATES = 3000  #: dense eigenvalues beyond this would dominate certify's run time
+
+
+def tau_bounded_claim(system: NetworkedSystem, gains: Gains, late: dict) -> dict:
+    """The bounded-input statement near T (eq:bound_pi), from the late-phase linearisation.
+
+    tau ~ k2 mu^(2 - iota) e~_s2 and the mapped errors grow like exp(r s) with r the late-phase
+    rate. Where g = mu_dot / mu^2 tends to g_inf > 0 (reciprocal: 1/a; power with m = 1: 1/T),
+    s = ln(mu) / g_inf + const, so tau grows like mu^(2 - iota + r / g_inf): bounded iff that
+    exponent is negative. Where g_inf = 0 (power with m > 1, exp), exp(r s) outgrows every power of
+    mu, so only the sign of r decides. The verdict is holds / fails / undecided, with the
+    eigenvalue accuracy of the rate propagated.
+    """
+    r, acc = late.get("rate"), late.get("accuracy")
+    iota = float(gains.iota)
+    g_inf = float(system.schedule.g_limit)
+    base = {"name": "tau_bounded", "label": "eq:bound_pi", "checked_by": "linearisation", "printed": 2 - iota,
+            "witness": None}
+    if r is None:
+        return _claim(**base, holds=False, corrected=None, verdict="undecided",
+                      note=f"no late-phase rate ({late.get('note', 'not computed')})")
+    if g_inf > 0:
+        kappa = 1.0 / g_inf
+        exponent, err = 2 - iota + kappa * r, kappa * acc
+        verdict = "holds" if exponent + err < 0 else "fails" if exponent - err > 0 else "undecided"
+        note = (f"tau grows like mu^(2 - iota + r / g_inf) = mu^{exponent:.4g} (+- {err:.2g}) near T, with the "
+                f"late-phase rate r = {r:.4g} and g_inf = lim mu_dot / mu^2 = {g_inf:.4g}; printed: the exponent "
+                "2 - iota that bounded mapped errors give")
+        return _claim(**base, holds=verdict == "holds", corrected=exponent, verdict=verdict, exponent=exponent,
+                      exponent_accuracy=err, rate=r, note=note)
+    verdict = "fails" if r > acc else "holds" if r < -acc else "undecided"
+    return _claim(**base, holds=verdict == "holds", corrected=None, verdict=verdict, exponent=None, rate=r,
+                  note=f"mu_dot / mu^2 -> 0 for this schedule, so exp(r s) outgrows every power of mu: the sign "
+                       f"of the late-phase rate r = {r:.4g} (accuracy {acc:.2g}) decides")
 
 
 def _late_phase(system: NetworkedSystem, gains: Gains) -> dict:
@@ -327,7 +422,7 @@ def write_report(report: CertifyReport, system: NetworkedSystem, out: Path) -> P
     lines = [f"# Certification report: {sc.name}", "",
              f"Scenario `{sc.path}`: N = {system.N}, model `{sc.model.kind}`, schedule `{sc.schedule.kind}`, "
              f"T = {sc.schedule.T}.", "",
-             f"**Gains certified by DC1-DC4:** {'yes' if report.certified else 'no'}.", "",
+             *(f"**{line}**" + "  " for line in verdict_lines(report.verification)), "",
              "## The paper's claims", "",
              "| claim | label | holds | checked by | printed | corrected |", "|---|---|---|---|---|---|"]
     for c in report.claims:
@@ -342,11 +437,13 @@ def write_report(report: CertifyReport, system: NetworkedSystem, out: Path) -> P
                 w = json.dumps({k: (np.round(v, 6).tolist() if isinstance(v, list) else v)
                                 for k, v in c["witness"].items()})
                 lines.append(f"  witness: `{w[:600]}{'...' if len(w) > 600 else ''}`")
-    lines += ["", "## Design criteria for the scenario's gains", ""]
-    for name, d in report.verification.conditions.items():
-        extra = d.get("reason") or (f"{d['orders_of_magnitude_short']:.1f} orders of magnitude short"
-                                    if "orders_of_magnitude_short" in d else "")
-        lines.append(f"- {name}: {'holds' if d['holds'] else '**fails**'} {extra}".rstrip())
+    for title, conds in (("as printed", report.verification.conditions),
+                         ("with the corrected constants (the sound verdict)", report.verification.corrected.conditions)):
+        lines += ["", f"## Design criteria for the scenario's gains, {title}", ""]
+        for name, d in conds.items():
+            extra = d.get("reason") or (f"{d['orders_of_magnitude_short']:.1f} orders of magnitude short"
+                                        if "orders_of_magnitude_short" in d else "")
+            lines.append(f"- {name}: {'holds' if d['holds'] else '**fails**'} {extra}".rstrip())
     c = report.verification.constants
     k_t = report.verification.conditions["small_gain"].get("k_tilde")
     if c["c_star"] <= 0 or (k_t is not None and k_t <= 0):
@@ -379,7 +476,7 @@ def write_report(report: CertifyReport, system: NetworkedSystem, out: Path) -> P
         lines.append(f"The smallest common factor on (c, k1, k2, sigma) that still converges at T is "
                      f"**{f['scale']:.4g}** (bisection by simulation).")
         if f.get("certified_over_frontier_log10") is not None:
-            lines.append(f"The certified design (`dptco design`, margin 1 %) exceeds those frontier gains by up to "
+            lines.append(f"The design on the corrected conditions (`dptco design`, margin 1 %) exceeds those frontier gains by up to "
                          f"**10^{f['certified_over_frontier_log10']:.2f}** "
                          f"({', '.join(f'{k}: 10^{v:.1f}' for k, v in f['ratios_log10'].items())}).")
     lines += ["", "DC1-DC4 are sufficient conditions built from worst-case Young and norm bounds "

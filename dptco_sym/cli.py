@@ -75,7 +75,7 @@ def cmd_design(args) -> int:
                             "a cap on max_i k2 with --objective c (the infimum of c is not attained)")
     system = _load(args.scenario)
     settings = DesignSettings(margin=args.margin, objective=args.objective, iota=args.iota,
-                              k2_cap=args.k2_cap)
+                              k2_cap=args.k2_cap, conditions=args.conditions)
     result = design_gains(problem_constants(system), settings)
     if args.write:
         write_designed_scenario(system.scenario, result, args.write)
@@ -83,7 +83,8 @@ def cmd_design(args) -> int:
         _print_json(result.to_dict())
     else:
         g = result.gains
-        print(f"Designed gains for {system.scenario.name} (objective: smallest max {args.objective}, margin {args.margin})")
+        print(f"Designed gains for {system.scenario.name} (objective: smallest max {args.objective}, margin "
+              f"{args.margin}, on the {args.conditions} conditions)")
         print(f"  c      = {g.c:.10g}   (c* = {result.c_star:.10g})")
         print(f"  iota   = {g.iota:.10g}")
         for name, arr in (("k1", g.k1), ("k2", g.k2), ("sigma", g.sigma)):
@@ -220,6 +221,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="minimise max_i of this gain (default k2); 'c' needs --k2-cap")
     d.add_argument("--iota", type=float, help="fix iota (> 2) instead of optimising it")
     d.add_argument("--k2-cap", type=float, help="upper bound on max_i k2 (objective c)")
+    d.add_argument("--conditions", choices=["corrected", "paper"], default="corrected",
+                   help="design on the corrected DC1-DC4 (sound; default) or on the ones printed in the paper")
     d.set_defaults(func=cmd_design)
 
     s = sub.add_parser("simulate", help="closed-loop run")

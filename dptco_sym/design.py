@@ -1,11 +1,13 @@
-"""Certified gain design by NLP (CasADi + Ipopt), CONTRACT.md's ``design`` verb.
+"""Certified gain design by NLP (CasADi + Ipopt): the ``design`` verb.
 
 Variables are logarithms (the gains span 1e0..1e20): ``log c*``, ``log iota``
 and per agent ``log k1^i``, ``log k2^i``, ``log sigma^i``. Every strict
-inequality of DC1-DC4 is imposed with relative margin ``m``:
+inequality of DC1-DC4 is imposed with relative margin ``m``, on the corrected
+conditions (default, the sound ones of docs/certificate.md) or on the printed ones:
 
 * ``iota >= 2 (1 + m)``                                                   (DC1)
-* ``c = 2 delta_bar c* + 4 iota b~ (1 + delta_bar)``, ``c* > 0``             (DC2, eq:c)
+* corrected: ``c = 2 delta_bar' (c*' + 2 iota b~)``; printed:
+  ``c = 2 delta_bar c* + 4 iota b~ (1 + delta_bar)``; ``c* > 0``             (DC2, eq:c)
 * ``sigma^i >= (1 + m) max{b~, c_Delta c_s / (c* delta_low)}``              (DC3)
 * ``k1^{i,*} >= (1 + m) c_s (c_Delta / (c* delta_low) + 1) / 2``,
   ``k2^{i,*} >= (1 + m) c_Delta c_s k_mbar^i / (2 c* delta_low)``            (DC4, eq:k-1)
@@ -29,7 +31,7 @@ import numpy as np
 
 from .errors import ComputationError
 from .system import Gains
-from .verify import ProblemConstants, Verification, verify_gains
+from .verify import CONDITIONS, DCBounds, ProblemConstants, Verification, verify_gains
 
 OBJECTIVES = ("k2", "k1", "sigma", "c")
 
@@ -44,6 +46,11 @@ class DesignSettings:
     k2_cap: float | None = None  #: upper bound on max_i k2^i (required for objective "c")
     tol: float = 1e-12
     max_iter: int = 3000      #: Ipopt iteration limit
+    conditions: str = "corrected"  #: design on the corrected (sound) or the printed ("paper") DC1-DC4
+
+    def __post_init__(self):
+        if self.conditions not in CONDITIONS:
+            raise ValueError(f"conditions must be one of {CONDITIONS}, got {self.conditions!r}")
 
 
 @dataclass(frozen=True)
@@ -65,12 +72,14 @@ class DesignResult:
         }
 
 
-def closed_form_c_star(pc: ProblemConstants, iota: float) -> float:
-    """argmin over c* of c^3 / c* with c affine in c*: c* = beta / (2 alpha) = iota b~ (1 + delta_bar) / delta_bar.
+def closed_form_c_star(pc: ProblemConstants, iota: float, conditions: str = "paper") -> float:
+    """argmin over c* of c^3 / c* with c = alpha c* + beta affine in c*: c* = beta / (2 alpha).
 
+    Printed DC2: c* = iota b~ (1 + delta_bar) / delta_bar; corrected DC2: c*' = iota b~.
     c_Delta c_s / c* is proportional to c^3 / c*, the dominant factor of every DC3/DC4 bound.
     """
-    return iota * pc.b_tilde * (1 + pc.delta_bar) / pc.delta_bar
+    alpha, beta = pc.dc2_affine(iota, conditions)
+    return beta / (2 * alpha)
 
 
 def design_gains(pc: ProblemConstants, settings: DesignSettings = DesignSettings()) -> DesignResult:
@@ -81,8 +90,10 @@ def design_gains(pc: ProblemConstants, settings: DesignSettings = DesignSettings
         raise ValueError("objective 'c' needs k2_cap: the infimum of c is approached only as the gains grow without bound")
     m = settings.margin
     N = len(pc.k_m_bar)
-    bt, dl = pc.b_tilde, pc.delta_low
-    kmb = ca.DM(pc.k_m_bar)
+    bt = pc.b_tilde
+    cond = settings.conditions
+    k_m_bar = pc.k_m_bar_for(cond)
+    kmb = ca.DM(k_m_bar)
 
     u_cs = ca.MX.sym("log_c_star")
     u_io = ca.MX.sym("log_iota")
@@ -92,9 +103,9 @@ def design_gains(pc: ProblemConstants, settings: DesignSettings = DesignSettings
     t = ca.MX.sym("t")
     c_star = ca.exp(u_cs)
     iota = ca.exp(u_io) if settings.iota is None else settings.iota
-    c = 2 * pc.delta_bar * c_star + 4 * iota * bt * (1 + pc.delta_bar)
-    cD, cs = c * pc.A, 4 * c**2 * pc.B
-    Q = cD * cs / (c_star * dl)
+    c = pc.c_of(c_star, iota, cond)
+    bnd = DCBounds.of(pc, c, c_star, kmb)
+    cD, cs, Q = bnd.c_Delta, bnd.c_s, bnd.Q
     # the starred gains are the variables: k1 and k2 follow from (eq:k-1) without cancellation
     k1 = ca.exp(u_k1s) + bt * iota + 1
     k2 = ca.exp(u_k2s) + k1**2 * kmb**2 / 2 + 0.5
@@ -102,8 +113,8 @@ def design_gains(pc: ProblemConstants, settings: DesignSettings = DesignSettings
     g_list = [
         ca.log((1 + m) * bt) * one - u_sg,
         ca.log((1 + m) * Q) * one - u_sg,
-        ca.log((1 + m) * cs * (cD / (c_star * dl) + 1) / 2) * one - u_k1s,
-        ca.log((1 + m) * Q * kmb / 2) - u_k2s,
+        ca.log((1 + m) * bnd.k1_star) * one - u_k1s,
+        ca.log((1 + m) * bnd.k2_star) - u_k2s,
     ]
     reg = 1e-8 * (ca.sum1(u_k1s) + ca.sum1(u_k2s) + ca.sum1(u_sg) + u_cs)
     obj_var = {"k2": ca.log(k2), "k1": ca.log(k1), "sigma": u_sg}
@@ -122,9 +133,9 @@ def design_gains(pc: ProblemConstants, settings: DesignSettings = DesignSettings
     ubx = [big] + ([math.log(50.0)] if settings.iota is None else []) + [big] * (3 * N) + [big]
     # start: closed-form c*, iota at its bound, gains a little above their bounds
     iota0 = settings.iota if settings.iota is not None else 2 * (1 + m) * 1.001
-    cs0 = closed_form_c_star(pc, iota0)
-    start = _gains_at_bounds(pc, cs0, iota0, 1.01 * (1 + m))
-    b1, b2, bs = _starred_bounds(pc, cs0, iota0)   # starred values directly: no k2 - k1^2 ... cancellation
+    cs0 = closed_form_c_star(pc, iota0, cond)
+    start = gains_at_bounds(pc, cs0, iota0, 1.01 * (1 + m), cond)
+    b1, b2, bs = _starred_bounds(pc, cs0, iota0, cond)   # starred values directly: no k2 - k1^2 ... cancellation
     f0 = 1.01 * (1 + m)
     x0 = [math.log(cs0)] + ([math.log(iota0)] if settings.iota is None else []) \
         + [math.log(f0 * b1)] * N + list(np.log(f0 * b2)) + [math.log(f0 * bs)] * N
@@ -146,15 +157,15 @@ def design_gains(pc: ProblemConstants, settings: DesignSettings = DesignSettings
     k2s_v = np.exp(xs[pos + N:pos + 2 * N])
     sg_v = np.exp(xs[pos + 2 * N:pos + 3 * N])
     # polish: Ipopt meets bounds to its tolerance only; lift any gain below its margin bound
-    b1, b2, bs = _starred_bounds(pc, c_star_v, iota_v)
+    b1, b2, bs = _starred_bounds(pc, c_star_v, iota_v, cond)
     k1s_v = np.maximum(k1s_v, (1 + m) * b1)
     k1_v = k1s_v + bt * iota_v + 1
-    k2_v = _k2_rounded_up(k1_v, np.maximum(k2s_v, (1 + m) * b2), pc.k_m_bar)
+    k2_v = _k2_rounded_up(k1_v, np.maximum(k2s_v, (1 + m) * b2), k_m_bar)
     sg_v = np.maximum(sg_v, (1 + m) * bs)
-    gains = Gains(pc.c_of(c_star_v, iota_v), iota_v, k1_v, k2_v, sg_v)
+    gains = Gains(pc.c_of(c_star_v, iota_v, cond), iota_v, k1_v, k2_v, sg_v)
     report = {"status": stats["return_status"], "success": bool(stats["success"]),
               "iterations": int(stats.get("iter_count", -1)), "objective": settings.objective,
-              "objective_value": float(sol["f"]), "margin": m, "wall_s": wall,
+              "objective_value": float(sol["f"]), "margin": m, "wall_s": wall, "conditions": cond,
               "max_constraint_violation": float(np.max(np.asarray(sol["g"]))),
               "solver": "ipopt (CasADi nlpsol)"}
     v = verify_gains(pc, gains)
@@ -162,10 +173,18 @@ def design_gains(pc: ProblemConstants, settings: DesignSettings = DesignSettings
     if not stats["success"]:
         raise ComputationError(f"Ipopt did not converge: {stats['return_status']} "
                                f"after {report['iterations']} iterations", partial=result)
-    if not v.certified:
-        raise ComputationError("Ipopt converged but the designed gains fail the re-check of DC1-DC4 "
-                               "(numerical trouble; try a larger --margin)", partial=result)
+    if not _design_conditions_hold(v, cond):
+        raise ComputationError(f"Ipopt converged but the designed gains fail the re-check of the {cond} "
+                               "DC1-DC4 (numerical trouble; try a larger --margin)", partial=result)
     return result
+
+
+def _design_conditions_hold(v: Verification, conditions: str) -> bool:
+    """The designed-on conditions hold. For the corrected ones that is the conditions themselves:
+    whether Property 3 is proven is reported by the verdict, not a design failure."""
+    if conditions == "paper":
+        return v.paper_certified
+    return all(v.corrected.conditions[k]["holds"] for k in ("DC1", "DC2", "DC3", "DC4", "small_gain"))
 
 
 def _k2_rounded_up(k1, k2_star, k_m_bar) -> np.ndarray:
@@ -182,18 +201,20 @@ def _k2_rounded_up(k1, k2_star, k_m_bar) -> np.ndarray:
     return np.array(out)
 
 
-def _starred_bounds(pc: ProblemConstants, c_star: float, iota: float):
+def _starred_bounds(pc: ProblemConstants, c_star: float, iota: float, conditions: str = "paper"):
     """The DC3/DC4 lower bounds for given (c*, iota): (k1* bound, k2^{i,*} bounds, sigma bound)."""
-    c = pc.c_of(c_star, iota)
-    cD, cs = pc.c_Delta(c), pc.c_s(c)
-    Q = cD * cs / (c_star * pc.delta_low)
-    return cs * (cD / (c_star * pc.delta_low) + 1) / 2, Q * pc.k_m_bar / 2, max(pc.b_tilde, Q)
+    b = DCBounds.of(pc, pc.c_of(c_star, iota, conditions), c_star, pc.k_m_bar_for(conditions))
+    return b.k1_star, b.k2_star, b.sigma
 
 
-def _gains_at_bounds(pc: ProblemConstants, c_star: float, iota: float, factor: float) -> Gains:
+def gains_at_bounds(pc: ProblemConstants, c_star: float, iota: float, factor: float,
+                    conditions: str = "paper") -> Gains:
     """Gains sitting at ``factor`` times the DC3/DC4 bounds for given (c*, iota)."""
-    b1, b2, bs = _starred_bounds(pc, c_star, iota)
-    N = len(pc.k_m_bar)
+    b1, b2, bs = _starred_bounds(pc, c_star, iota, conditions)
+    k_m_bar = pc.k_m_bar_for(conditions)
+    N = len(k_m_bar)
     k1 = np.full(N, factor * b1 + pc.b_tilde * iota + 1)
-    k2 = factor * b2 + k1**2 * pc.k_m_bar**2 / 2 + 0.5
-    return Gains(pc.c_of(c_star, iota), iota, k1, k2, np.full(N, factor * bs))
+    k2 = factor * b2 + k1**2 * k_m_bar**2 / 2 + 0.5
+    return Gains(pc.c_of(c_star, iota, conditions), iota, k1, k2, np.full(N, factor * bs))
+
+

@@ -3,8 +3,11 @@
 * ``V1 = delta/2 (xi'xi + psi' L~_r^-1 psi)``, ``V2 = (xi + psi)'(xi + psi)`` (eq:V) with
   ``xi = R' e~_varpi``, ``psi = R' e~_v``, ``R = [r1, r2] kron I_n`` orthogonal;
 * ``U = delta/2 e~_r' Lambda_r1 e~_r + 1/2 e~_r' Lambda_r2 e~_r`` (eq:U) with
-  ``Lambda_r1 = diag(I, R L~_r^-1 R')`` and ``Lambda_r2 = [I I]'[I I]``;
-* ``W = e~_s'' Lambda_s e~_s'`` with ``Lambda_s = diag(I, M(q), I)`` (eq:W).
+  ``Lambda_r1 = diag(I, R L~_r^-1 R')`` and ``Lambda_r2 = [I I]'[I I]``; the appendix's algebra
+  bounds the derivative of this U = V1 + V2 / 2, so eq:V's V2 is the one that misses a 1/2;
+* ``W = e~_s'' Lambda_s e~_s'`` with ``Lambda_s = diag(I, M(q), I)`` (eq:W), and the corrected
+  ``W' = ||e~_s1||^2 + e~_s2' M e~_s2 + ||theta~||^2 / 2`` (``W_half``) under which the adaptation
+  cross terms cancel (docs/certificate.md).
 
 ``R L~_r^-1 R' = 1 1'/N kron I_n + L^+ kron I_n`` (the pseudo-inverse of the Laplacian),
 which keeps the CasADi versions free of the dense orthonormal basis.
@@ -123,6 +126,8 @@ class LyapunovConstants:
     eps_low: float
     sigma_max: float
     theta_norm2: float   # ||theta||^2 over all agents
+    c_star_corrected: float | None = None   #: c*' = c / (2 delta_bar') - 2 iota b~
+    k_tilde_corrected: float | None = None  #: k~ with the corrected (proven) Property 3 bounds
 
 
 class LyapunovFunctions:
@@ -165,6 +170,8 @@ class LyapunovFunctions:
         ``rhs_U = -c* U + c_Delta W`` (eq:dot_U), ``rhs_W = -k~ W + sigma_max ||theta||^2 + (c_s/delta_low) U``
         (eq:dot_W), all divided by mu (mu-clock). ``V`` is U with coefficient 1 on Lambda_r2 (eq:V);
         ``W_half`` has 1/2 on ||theta~||^2 (the weight under which the adaptation terms cancel).
+        The corrected right-hand sides are ``rhs_U_corrected = -c*' U + c_Delta ||e~_s1||^2`` and
+        ``rhs_W_half = -k~' W' + sigma_max ||theta||^2 / 2 + (c_s / delta_low) U``.
         """
         X, q = self._syms
         c = self.const
@@ -179,9 +186,13 @@ class LyapunovFunctions:
         rhs_W = -c.k_tilde * W + c.sigma_max * c.theta_norm2 + c.c_s / c.delta_low * U
         # with 1/2 on ||theta~||^2 the adaptation cross terms cancel and Young's inequality on
         # sigma theta~' theta_hat gives -sigma W_half + sigma ||theta||^2 / 2
-        rhs_Wh = -c.k_tilde * Wh + c.sigma_max * c.theta_norm2 / 2 + c.c_s / c.delta_low * U
-        outs = [U, W, dU, dW, rhs_U, rhs_W, V, dV, Wh, dWh, rhs_Wh]
-        names = ["U", "W", "dU", "dW", "rhs_U", "rhs_W", "V", "dV", "W_half", "dW_half", "rhs_W_half"]
+        k_t = c.k_tilde if c.k_tilde_corrected is None else c.k_tilde_corrected
+        c_st = c.c_star if c.c_star_corrected is None else c.c_star_corrected
+        rhs_Wh = -k_t * Wh + c.sigma_max * c.theta_norm2 / 2 + c.c_s / c.delta_low * U
+        rhs_Uc = -c_st * U + c.c_Delta * ca.sumsqr(X[self.sl["e_s1"]])
+        outs = [U, W, dU, dW, rhs_U, rhs_W, V, dV, Wh, dWh, rhs_Wh, rhs_Uc]
+        names = ["U", "W", "dU", "dW", "rhs_U", "rhs_W", "V", "dV", "W_half", "dW_half", "rhs_W_half",
+                 "rhs_U_corrected"]
         return ca.Function("lyapunov", [X, q], outs, ["X", "q"], names)
 
     def q_of(self, X: np.ndarray) -> np.ndarray:
@@ -199,6 +210,8 @@ class LyapunovFunctions:
         vals = {k: np.asarray(o).ravel() for k, o in zip(self.functions.name_out(), out)}
         vals["slack_U"] = vals["rhs_U"] - vals["dU"]
         vals["slack_W"] = vals["rhs_W"] - vals["dW"]
+        vals["slack_U_corrected"] = vals["rhs_U_corrected"] - vals["dU"]
+        vals["slack_W_corrected"] = vals["rhs_W_half"] - vals["dW_half"]
         return vals
 
 

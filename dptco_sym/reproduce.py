@@ -16,7 +16,7 @@ from .jsonio import dumps
 from .scenario import builtin_scenario_path, load_scenario
 from .simulate import SimulationSettings, simulate, write_outputs
 from .system import build_system
-from .verify import problem_constants, verify
+from .verify import problem_constants, verdict_lines, verify
 
 
 def reproduce(out: Path, progress: bool = True) -> int:
@@ -26,12 +26,13 @@ def reproduce(out: Path, progress: bool = True) -> int:
     print(f"dptco reproduce: {sc.name} (N = {system.N}, graph {sc.network.graph}, T = {sc.schedule.T} s)")
 
     v = verify(system)
-    failed = [k for k, d in v.conditions.items() if not d["holds"]]
+    failed = [k for k, d in v.corrected.conditions.items() if not d["holds"]]
     print(f"[verify] paper gains c = {sc.gains.c}, iota = {sc.gains.iota}, k1 = {sc.gains.k1[0]}, "
-          f"k2 = {sc.gains.k2[0]}, sigma = {sc.gains.sigma[0]}: "
-          f"{'certified' if v.certified else 'NOT certified'}; failing: {', '.join(failed) or 'none'}")
-    print(f"         implied c* = {v.constants['c_star']:.4f} (DC2 needs c* > 0, i.e. c > "
-          f"{v.conditions['DC2']['required']:.4f})")
+          f"k2 = {sc.gains.k2[0]}, sigma = {sc.gains.sigma[0]}; failing (corrected): {', '.join(failed) or 'none'}")
+    print(f"         implied c* = {v.constants['c_star']:.4f} as printed, c*' = {v.corrected.constants['c_star']:.4f} "
+          f"corrected (DC2 needs c > {v.corrected.conditions['DC2']['required']:.4f})")
+    for line in verdict_lines(v):
+        print(f"         {line}")
 
     try:
         d = design_gains(problem_constants(system), DesignSettings())
@@ -39,10 +40,12 @@ def reproduce(out: Path, progress: bool = True) -> int:
         print(f"[design] failed: {exc.reason}")
         return 1
     g = d.gains
-    print(f"[design] certified gains (margin 1%): c = {g.c:.4f}, iota = {g.iota:.4f}, k1 = {g.k1[0]:.4g}, "
-          f"k2 = {g.k2.max():.4g}, sigma = {g.sigma[0]:.4g}")
+    print(f"[design] gains on the corrected conditions (margin 1%): c = {g.c:.4f}, iota = {g.iota:.4f}, "
+          f"k1 = {g.k1[0]:.4g}, k2 = {g.k2.max():.4g}, sigma = {g.sigma[0]:.4g}")
+    for line in verdict_lines(d.verification):
+        print(f"         {line}")
     print(f"         the paper's k2 = {sc.gains.k2[0]:g} is {np.log10(g.k2.max() / sc.gains.k2[0]):.1f} "
-          "orders of magnitude below the certified design")
+          "orders of magnitude below this design")
     (out / "verify.json").write_text(dumps(v.to_dict()) + "\n")
     (out / "design.json").write_text(dumps(d.to_dict()) + "\n")
 

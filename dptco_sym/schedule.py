@@ -77,6 +77,13 @@ class Schedule:
 
     # ------------------------------------------------------------ constants
     @cached_property
+    def g_limit(self) -> float:
+        """lim_{ell -> oo} g(ell) = lim_{t -> T} mu_dot / mu^2 (SymPy): 1/a (reciprocal), 1/T
+        (power, m = 1), 0 (power, m > 1; exp). Where it is positive the mu-clock is s = ln(mu) / g_limit
+        + const near T."""
+        return float(sp.limit(self.g_of_ell, _ell, sp.oo))
+
+    @cached_property
     def b(self) -> float:
         """b = mu(t0)."""
         return float(self.mu_of_tau.subs(_tau, self._consts[0]))

@@ -1,22 +1,51 @@
-"""Design constants (eq:delta, eq:c-delta), DC1-DC4 and the small-gain certificate (Theorem 1).
+"""Design constants (eq:delta, eq:c-delta), DC1-DC4 and the small-gain certificate (Theorem 1),
+as printed in the paper and as corrected (docs/certificate.md).
 
-Every condition is reported with whether it holds, the required and actual
-values, their ratio and, for failures, the orders of magnitude missing.
+Two verdicts come out of one set of formulas:
+
+* ``paper_certified``: DC1-DC4 and the small-gain test exactly as printed, with the printed
+  constants delta_bar and c* = (c - 4 iota b~ (1 + delta_bar)) / (2 delta_bar).
+* ``certified`` (the sound verdict): the same closed forms evaluated with the corrected constants
+  of Lemma 3: the sharp upper constant delta_bar' of U on the reachable set psi_1 = 0, the rate
+  c*' = c / (2 delta_bar') - 2 iota b~, the lower constant of W' min(1/2, min_i k_mlow^i), and
+  Property 3 bounds that are proven (not sampled).
+
+Every condition is reported with whether it holds, the required and actual values, their ratio
+and, for failures, the orders of magnitude missing.
 """
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from fractions import Fraction
 
 import numpy as np
 
 from .system import Gains, NetworkedSystem
 
+#: the two sets of conditions: as printed in the paper, and corrected (the sound one)
+CONDITIONS = ("corrected", "paper")
+
+#: relative slack a corrected condition must clear to count as holding: far above the
+#: floating-point error of the eigenvalues and products that enter it, so that a verdict never
+#: rests on rounding
+SOUND_SLACK = 1e-9
+
+
+def largest_mode_eigenvalue(a: float, d: float, w: float) -> float:
+    """Largest eigenvalue of the symmetric 2 x 2 form [[a, w], [w, d]] (closed form)."""
+    return 0.5 * (a + d) + math.hypot(0.5 * (a - d), w)
+
 
 @dataclass(frozen=True)
 class ProblemConstants:
-    """Gain-independent constants of a networked system."""
+    """Gain-independent constants of a networked system.
+
+    ``k_m_low`` and ``k_m_bar`` are Property 3's constants as attained by the bound search (the
+    paper's values); ``k_m_low_proven`` and ``k_m_bar_proven`` are proven enclosures of them
+    (None where the model layer could not prove one), which the corrected certificate uses.
+    ``laplacian_eigenvalues`` are the nonzero Laplacian eigenvalues lambda_2..lambda_N.
+    """
 
     lambda_2: float
     lambda_N: float
@@ -27,6 +56,13 @@ class ProblemConstants:
     b_tilde: float
     k_m_low: np.ndarray
     k_m_bar: np.ndarray
+    laplacian_eigenvalues: np.ndarray = field(default=None)
+    k_m_low_proven: np.ndarray | None = None
+    k_m_bar_proven: np.ndarray | None = None
+
+    def __post_init__(self):
+        if self.laplacian_eigenvalues is None:
+            object.__setattr__(self, "laplacian_eigenvalues", np.array([self.lambda_2, self.lambda_N]))
 
     @property
     def delta(self) -> float:
@@ -35,10 +71,25 @@ class ProblemConstants:
 
     @property
     def delta_bar(self) -> float:
+        """The printed upper constant of U (eq:delta); not an upper bound of U (Lemma 3 corrected)."""
         return self.delta * max(1.0, 1.0 / self.lambda_2) / 2.0 + 0.5
 
     @property
+    def delta_bar_sharp(self) -> float:
+        """delta_bar': the largest eigenvalue of U's form on psi_1 = 0.
+
+        In the Laplacian eigenbasis U splits into the forms [[delta/2 + 1/2, 1/2],
+        [1/2, delta / (2 lambda_k) + 1/2]] for the nonzero eigenvalues lambda_k, and the
+        consensus mode contributes only delta/2 + 1/2 when psi_1 = 0 (eq:U, eq:state-trans).
+        """
+        d = self.delta
+        modes = [largest_mode_eigenvalue(d / 2 + 0.5, d / (2 * lam) + 0.5, 0.5)
+                 for lam in np.atleast_1d(self.laplacian_eigenvalues)]
+        return max([d / 2 + 0.5] + modes)
+
+    @property
     def delta_low(self) -> float:
+        """delta_low = delta min{1, 1/lambda_N} / 2 (eq:delta); valid as printed."""
         return self.delta * min(1.0, 1.0 / self.lambda_N) / 2.0
 
     @property
@@ -48,6 +99,12 @@ class ProblemConstants:
     @property
     def eps_low(self) -> float:
         return min(1.0, float(np.min(self.k_m_low)))
+
+    @property
+    def eps_low_corrected(self) -> float:
+        """Lower constant of W' = ||e~_s1||^2 + e~_s2' M e~_s2 + ||theta~||^2 / 2."""
+        k_low = self.k_m_low if self.k_m_low_proven is None else self.k_m_low_proven
+        return min(0.5, float(np.min(k_low)))
 
     @property
     def A(self) -> float:
@@ -60,19 +117,42 @@ class ProblemConstants:
         """c_s / (4 c^2) (eq:c-delta)."""
         return (2 * self.lambda_N + self.varrho_c + 1) ** 2
 
-    def c_of(self, c_star: float, iota: float) -> float:
-        """DC2: c = 2 delta_bar c* + 4 iota b~ + 4 delta_bar iota b~ (eq:c)."""
-        return 2 * self.delta_bar * c_star + 4 * iota * self.b_tilde * (1 + self.delta_bar)
+    def dc2_affine(self, iota, conditions: str = "corrected"):
+        """(alpha, beta) with c = alpha c* + beta: DC2 (eq:c) as printed, or corrected:
+        c = 2 delta_bar c* + 4 iota b~ (1 + delta_bar), or c = 2 delta_bar' (c*' + 2 iota b~)."""
+        if conditions == "paper":
+            return 2 * self.delta_bar, 4 * iota * self.b_tilde * (1 + self.delta_bar)
+        if conditions == "corrected":
+            return 2 * self.delta_bar_sharp, 4 * iota * self.b_tilde * self.delta_bar_sharp
+        raise ValueError(f"conditions must be one of {CONDITIONS}, got {conditions!r}")
 
-    def c_star_of(self, c: float, iota: float) -> float:
-        """The c* implied by c (NOTES.md point 7)."""
-        return (c - 4 * iota * self.b_tilde - 4 * self.delta_bar * iota * self.b_tilde) / (2 * self.delta_bar)
+    def c_of(self, c_star, iota, conditions: str = "paper"):
+        """c for a rate c* (DC2, eq:c; works on CasADi symbols too)."""
+        alpha, beta = self.dc2_affine(iota, conditions)
+        return alpha * c_star + beta
+
+    def c_star_of(self, c: float, iota: float, conditions: str = "paper") -> float:
+        """The rate c* implied by c: printed (c - 4 iota b~ (1 + delta_bar)) / (2 delta_bar), or
+        corrected c*' = c / (2 delta_bar') - 2 iota b~."""
+        alpha, beta = self.dc2_affine(iota, conditions)
+        return (c - beta) / alpha
 
     def c_Delta(self, c: float) -> float:
         return c * self.A
 
     def c_s(self, c: float) -> float:
         return 4 * c**2 * self.B
+
+    def k_m_bar_for(self, conditions: str) -> np.ndarray:
+        """Property 3's k_mbar used by a set of conditions: the proven bound for the corrected
+        ones where there is one."""
+        if conditions == "corrected" and self.k_m_bar_proven is not None:
+            return np.asarray(self.k_m_bar_proven, dtype=float)
+        return np.asarray(self.k_m_bar, dtype=float)
+
+    @property
+    def property_3_proven(self) -> bool:
+        return self.k_m_bar_proven is not None and self.k_m_low_proven is not None
 
 
 def k2_star_exact(k1, k2, k_m_bar) -> np.ndarray:
@@ -87,13 +167,24 @@ def k2_star_exact(k1, k2, k_m_bar) -> np.ndarray:
     return np.array(out)
 
 
+def _proven_or_none(bounds, name: str):
+    vals = [getattr(b, name, None) for b in bounds]
+    if any(v is None for v in vals):
+        return None
+    return np.array(vals, dtype=float)
+
+
 def problem_constants(system: NetworkedSystem) -> ProblemConstants:
     sch = system.schedule
+    ev = np.sort(np.asarray(system.graph.eigenvalues, dtype=float))[1:]
+    bounds = system.mass_bounds()
     return ProblemConstants(
         lambda_2=system.graph.lambda_2, lambda_N=system.graph.lambda_N,
         rho_c=system.objective.rho_c, varrho_c=system.objective.varrho_c,
         b=sch.b, b_prime=sch.b_prime, b_tilde=sch.b_tilde,
-        k_m_low=system.k_m_low, k_m_bar=system.k_m_bar,
+        k_m_low=system.k_m_low, k_m_bar=system.k_m_bar, laplacian_eigenvalues=ev,
+        k_m_low_proven=_proven_or_none(bounds, "k_m_low_proven"),
+        k_m_bar_proven=_proven_or_none(bounds, "k_m_bar_proven"),
     )
 
 
@@ -117,42 +208,52 @@ def _cond(holds: bool, required, actual, **extra) -> dict:
 
 
 @dataclass(frozen=True)
-class Verification:
-    """Result of :func:`verify`: the CONTRACT.md ``verify --json`` document and its parts."""
+class DCBounds:
+    """The DC3/DC4 lower bounds for a rate c* (eq:sigma, eq:k_12^*), shared by verify and design.
 
-    constants: dict
-    conditions: dict
-    certified: bool
+    Works on floats and on CasADi symbols (for ``c``, ``c_star``) alike."""
 
-    def to_dict(self) -> dict:
-        return {"constants": self.constants, "conditions": self.conditions, "certified": self.certified}
+    c: object
+    c_star: object
+    c_Delta: object
+    c_s: object
+    Q: object          #: c_Delta c_s / (c* delta_low)
+    k1_star: object    #: lower bound of min_i k1^{i,*}
+    k2_star: object    #: lower bounds of k2^{i,*} (per agent)
+    sigma: object      #: lower bound of sigma_min, max{b~, Q} (only for floats)
+
+    @classmethod
+    def of(cls, pc: ProblemConstants, c, c_star, k_m_bar) -> "DCBounds":
+        cD, cs = c * pc.A, 4 * c**2 * pc.B
+        Q = cD * cs / (c_star * pc.delta_low)
+        k1b = cs * (cD / (c_star * pc.delta_low) + 1) / 2
+        sigma = max(pc.b_tilde, Q) if isinstance(Q, float) else None
+        return cls(c, c_star, cD, cs, Q, k1b, Q * k_m_bar / 2, sigma)
 
 
-def verify_gains(pc: ProblemConstants, g: Gains) -> Verification:
-    """Check DC1-DC4 and (eq:k), (eq:O_s) for gains ``g`` (NOTES.md points 3, 7, 8)."""
-    bt = pc.b_tilde
-    c_star = pc.c_star_of(g.c, g.iota)
+def _conditions(pc: ProblemConstants, g: Gains, conditions: str, slack: float) -> tuple[dict, dict]:
+    """Constants and DC1-DC4, small gain (eq:k, eq:O_s) in the printed closed forms, with the
+    printed or the corrected constants; a strict inequality holds when it clears ``slack``."""
+    bt, dl = pc.b_tilde, pc.delta_low
+    k_m_bar = pc.k_m_bar_for(conditions)
+    c_star = pc.c_star_of(g.c, g.iota, conditions)
     cD, cs = pc.c_Delta(g.c), pc.c_s(g.c)
-    dl = pc.delta_low
     k1_star = g.k1 - bt * g.iota - 1.0
-    k2_star = k2_star_exact(g.k1, g.k2, pc.k_m_bar)
-    constants = {
-        "lambda_2": pc.lambda_2, "lambda_N": pc.lambda_N, "rho_c": pc.rho_c, "varrho_c": pc.varrho_c,
-        "b": pc.b, "b_prime": pc.b_prime, "b_tilde": bt,
-        "k_m_low": [float(x) for x in pc.k_m_low], "k_m_bar": [float(x) for x in pc.k_m_bar],
-        "delta": pc.delta, "delta_bar": pc.delta_bar, "delta_low": dl,
-        "eps_bar": pc.eps_bar, "eps_low": pc.eps_low,
-        "c_star": c_star, "c_Delta": cD, "c_s": cs,
-    }
+    k2_star = k2_star_exact(g.k1, g.k2, k_m_bar)
+    up = 1.0 + slack
+    const = {"c_star": c_star, "c_Delta": cD, "c_s": cs}
     conds: dict = {}
-    conds["DC1"] = _cond(g.iota > 2.0, 2.0, g.iota, rule="iota > 2")
-    c_min = 4 * g.iota * bt * (1 + pc.delta_bar)
-    conds["DC2"] = _cond(c_star > 0, c_min, g.c, c_star=c_star,
-                         rule="c = 2 delta_bar c* + 4 iota b~ (1 + delta_bar) with c* > 0, i.e. c > 4 iota b~ (1 + delta_bar)")
+    conds["DC1"] = _cond(g.iota > 2.0 * up, 2.0, g.iota, rule="iota > 2")
+    alpha, beta = pc.dc2_affine(g.iota, conditions)
+    db_name = "delta_bar" if conditions == "paper" else "delta_bar'"
+    conds["DC2"] = _cond(g.c > beta * up, beta, g.c, c_star=c_star,
+                         rule=(f"c = 2 {db_name} c* + 4 iota b~ (1 + delta_bar) with c* > 0, i.e. c > 4 iota b~ (1 + delta_bar)"
+                               if conditions == "paper" else
+                               "c = 2 delta_bar' (c*' + 2 iota b~) with c*' > 0, i.e. c > 4 iota b~ delta_bar'"))
     k_tilde1 = 2 * k1_star.min() - cs
-    k_tilde2 = 2 * float(np.min(k2_star / pc.k_m_bar))
+    k_tilde2 = 2 * float(np.min(k2_star / k_m_bar))
     k_tilde = min(k_tilde1, k_tilde2, float(g.sigma.min()))
-    if c_star <= 0:
+    if not conds["DC2"]["holds"]:
         why = f"c* = {c_star:.6g} <= 0 (DC2 fails), so the bounds involving c_Delta c_s / c* are undefined"
         conds["DC3"] = {"holds": False, "required": None, "actual": _num(g.sigma.min()), "ratio": None,
                         "reason": why}
@@ -161,27 +262,24 @@ def verify_gains(pc: ProblemConstants, g: Gains) -> Verification:
         conds["small_gain"] = {"holds": False, "l1": _num(cD / k_tilde) if k_tilde > 0 else None, "l2": None,
                                "k_tilde": k_tilde, "k_tilde_1": k_tilde1, "k_tilde_2": k_tilde2,
                                "l1_l2": None, "reason": why}
-        return Verification(constants, conds, False)
-    Q = cD * cs / (c_star * dl)
-    sigma_req = max(bt, Q)
-    conds["DC3"] = _cond(g.sigma.min() > sigma_req, sigma_req, g.sigma.min(),
+        return const, conds
+    b = DCBounds.of(pc, g.c, c_star, k_m_bar)
+    conds["DC3"] = _cond(g.sigma.min() > b.sigma * up, b.sigma, g.sigma.min(),
                          rule="sigma_min > max{b~, c_Delta c_s / (c* delta_low)}")
-    k1_bound = cs * (cD / (c_star * dl) + 1) / 2.0
-    k2_bound = cD * cs * pc.k_m_bar / (2 * c_star * dl)
-    k1_ok = k1_star.min() > k1_bound
-    k2_ok = bool(np.all(k2_star > k2_bound))
-    k1_required = k1_bound + bt * g.iota + 1.0
-    k2_required = k2_bound + g.k1**2 * pc.k_m_bar**2 / 2.0 + 0.5
-    worst = int(np.argmin(k2_star / k2_bound))
+    k1_ok = k1_star.min() > b.k1_star * up
+    k2_ok = bool(np.all(k2_star > b.k2_star * up))
+    k1_required = b.k1_star + bt * g.iota + 1.0
+    k2_required = b.k2_star + g.k1**2 * k_m_bar**2 / 2.0 + 0.5
+    worst = int(np.argmin(k2_star / b.k2_star))
     dc4 = _cond(k1_ok and k2_ok, float(k2_required[worst]), float(g.k2[worst]),
                 rule="min_i k1^{i,*} > c_s (c_Delta / (c* delta_low) + 1) / 2 and "
                      "k2^{i,*} > c_Delta c_s k_mbar^i / (2 c* delta_low)")
     dc4.update({
         "k1": _cond(k1_ok, k1_required, float(g.k1.min())),
-        "k2": [_cond(bool(k2_star[i] > k2_bound[i]), float(k2_required[i]), float(g.k2[i]))
+        "k2": [_cond(bool(k2_star[i] > b.k2_star[i] * up), float(k2_required[i]), float(g.k2[i]))
                for i in range(len(g.k2))],
-        "k1_star": [float(x) for x in k1_star], "k1_star_bound": k1_bound,
-        "k2_star": [float(x) for x in k2_star], "k2_star_bound": [float(x) for x in k2_bound],
+        "k1_star": [float(x) for x in k1_star], "k1_star_bound": b.k1_star,
+        "k2_star": [float(x) for x in k2_star], "k2_star_bound": [float(x) for x in b.k2_star],
     })
     conds["DC4"] = dc4
     l2 = cs / (c_star * dl)
@@ -189,17 +287,93 @@ def verify_gains(pc: ProblemConstants, g: Gains) -> Verification:
         l1 = cD / k_tilde
         l12 = l1 * l2
         O_s = min(c_star, k_tilde) > 0
-        sg = {"holds": bool(l12 < 1 and O_s), "l1": l1, "l2": l2, "k_tilde": k_tilde,
+        sg = {"holds": bool(l12 * up < 1 and O_s), "l1": l1, "l2": l2, "k_tilde": k_tilde,
               "k_tilde_1": float(k_tilde1), "k_tilde_2": k_tilde2, "l1_l2": l12,
-              "eq_k": {"holds": bool(l12 < 1), "required": 1.0, "actual": l12},
+              "eq_k": {"holds": bool(l12 * up < 1), "required": 1.0, "actual": l12},
               "eq_O_s": {"holds": bool(O_s), "sup_ratio": 2.0 / min(c_star, k_tilde)}}
     else:
         sg = {"holds": False, "l1": None, "l2": l2, "k_tilde": k_tilde, "k_tilde_1": k_tilde1,
               "k_tilde_2": k_tilde2, "l1_l2": None,
               "reason": f"k_tilde = {k_tilde:.6g} <= 0: the e_s' subsystem has no prescribed-time convergent gain"}
     conds["small_gain"] = sg
-    certified = all(conds[k]["holds"] for k in ("DC1", "DC2", "DC3", "DC4", "small_gain"))
-    return Verification(constants, conds, certified)
+    return const, conds
+
+
+def _all_hold(conds: dict) -> bool:
+    return all(conds[k]["holds"] for k in ("DC1", "DC2", "DC3", "DC4", "small_gain"))
+
+
+@dataclass(frozen=True)
+class CorrectedVerification:
+    """DC1-DC4 and the small-gain test with the corrected constants of Lemma 3 (the sound verdict)."""
+
+    constants: dict
+    conditions: dict
+    certified: bool
+    reason: str
+
+    def to_dict(self) -> dict:
+        return {"constants": self.constants, "conditions": self.conditions, "certified": self.certified,
+                "reason": self.reason}
+
+
+@dataclass(frozen=True)
+class Verification:
+    """Result of :func:`verify`: the ``verify --json`` document and its parts.
+
+    ``constants`` and ``conditions`` are the paper's, exactly as printed, and ``paper_certified``
+    their verdict; ``corrected`` evaluates the same closed forms with the corrected constants, and
+    ``certified`` is its verdict, the sound one."""
+
+    constants: dict
+    conditions: dict
+    paper_certified: bool
+    corrected: CorrectedVerification
+
+    @property
+    def certified(self) -> bool:
+        return self.corrected.certified
+
+    def holds(self, conditions: str) -> bool:
+        """The verdict of one set of conditions (``corrected`` or ``paper``)."""
+        return self.certified if conditions == "corrected" else self.paper_certified
+
+    def to_dict(self) -> dict:
+        return {"constants": self.constants, "conditions": self.conditions,
+                "paper_certified": self.paper_certified, "corrected": self.corrected.to_dict(),
+                "certified": self.certified}
+
+
+def verify_gains(pc: ProblemConstants, g: Gains) -> Verification:
+    """Check DC1-DC4 and (eq:k), (eq:O_s) for gains ``g``, as printed and corrected."""
+    printed_const, printed = _conditions(pc, g, "paper", 0.0)
+    constants = {
+        "lambda_2": pc.lambda_2, "lambda_N": pc.lambda_N, "rho_c": pc.rho_c, "varrho_c": pc.varrho_c,
+        "b": pc.b, "b_prime": pc.b_prime, "b_tilde": pc.b_tilde,
+        "k_m_low": [float(x) for x in pc.k_m_low], "k_m_bar": [float(x) for x in pc.k_m_bar],
+        "delta": pc.delta, "delta_bar": pc.delta_bar, "delta_low": pc.delta_low,
+        "eps_bar": pc.eps_bar, "eps_low": pc.eps_low, **printed_const,
+    }
+    corr_const, corr = _conditions(pc, g, "corrected", SOUND_SLACK)
+    proven = pc.property_3_proven
+    k_low = pc.k_m_low if pc.k_m_low_proven is None else pc.k_m_low_proven
+    corr_constants = {
+        "delta_bar": pc.delta_bar_sharp, "delta_low": pc.delta_low, "eps_low": pc.eps_low_corrected,
+        "eps_bar": max(1.0, float(np.max(pc.k_m_bar_for("corrected")))),
+        "k_m_low": [float(x) for x in k_low], "k_m_bar": [float(x) for x in pc.k_m_bar_for("corrected")],
+        "property_3": "proven" if proven else "sampled", **corr_const,
+    }
+    holds = _all_hold(corr)
+    if not holds:
+        failing = [k for k in ("DC1", "DC2", "DC3", "DC4", "small_gain") if not corr[k]["holds"]]
+        reason = f"the corrected conditions fail: {', '.join(failing)}"
+    elif not proven:
+        reason = ("the corrected conditions hold with Property 3 bounds from a numeric search, which is not "
+                  "a proof: validated, not certified")
+    else:
+        reason = "every step of the corrected Lemma 3 and Theorem 1 holds"
+    corrected = CorrectedVerification(corr_constants, corr, bool(holds and proven), reason)
+    return Verification(constants, printed, _all_hold(printed), corrected)
 
 
 def verify(system: NetworkedSystem, gains: Gains | None = None) -> Verification:
@@ -207,18 +381,9 @@ def verify(system: NetworkedSystem, gains: Gains | None = None) -> Verification:
     return verify_gains(problem_constants(system), gains or system.gains)
 
 
-def format_table(v: Verification) -> str:
-    """A readable summary for the terminal."""
-    c = v.constants
-    lines = ["Design constants"]
-    for key in ("lambda_2", "lambda_N", "rho_c", "varrho_c", "b", "b_prime", "b_tilde", "delta",
-                "delta_bar", "delta_low", "eps_bar", "eps_low", "c_star", "c_Delta", "c_s"):
-        lines.append(f"  {key:<10} {c[key]:.6g}")
-    lines.append(f"  {'k_m_low':<10} {', '.join(f'{x:.5g}' for x in c['k_m_low'])}")
-    lines.append(f"  {'k_m_bar':<10} {', '.join(f'{x:.5g}' for x in c['k_m_bar'])}")
-    lines.append("")
-    lines.append(f"  {'condition':<11}{'holds':<7}{'required':>13}{'actual':>13}{'ratio':>11}  note")
-    for name, d in v.conditions.items():
+def _condition_rows(conditions: dict) -> list[str]:
+    lines = [f"  {'condition':<11}{'holds':<7}{'required':>13}{'actual':>13}{'ratio':>11}  note"]
+    for name, d in conditions.items():
         req = "-" if d.get("required") is None else f"{d['required']:.4g}"
         act = "-" if d.get("actual") is None else f"{d['actual']:.4g}"
         if name == "small_gain" and d.get("l1_l2") is not None:
@@ -228,7 +393,35 @@ def format_table(v: Verification) -> str:
         if "orders_of_magnitude_short" in d:
             note = f"{d['orders_of_magnitude_short']:.1f} orders of magnitude short " + note
         lines.append(f"  {name:<11}{'yes' if d['holds'] else 'NO':<7}{req:>13}{act:>13}{ratio:>11}  {note}")
+    return lines
+
+
+def verdict_lines(v: Verification) -> list[str]:
+    """The two verdict lines every text output ends with."""
+    return [f"certified by the corrected proof: {'yes' if v.certified else 'no'}"
+            + ("" if v.certified else f" ({v.corrected.reason})"),
+            f"DC1-DC4 as printed in the paper: {'yes' if v.paper_certified else 'no'}"]
+
+
+def format_table(v: Verification) -> str:
+    """A readable summary for the terminal: printed constants and conditions, the corrected ones,
+    and both verdicts."""
+    c = v.constants
+    lines = ["Design constants (as printed in the paper)"]
+    for key in ("lambda_2", "lambda_N", "rho_c", "varrho_c", "b", "b_prime", "b_tilde", "delta",
+                "delta_bar", "delta_low", "eps_bar", "eps_low", "c_star", "c_Delta", "c_s"):
+        lines.append(f"  {key:<10} {c[key]:.6g}")
+    lines.append(f"  {'k_m_low':<10} {', '.join(f'{x:.5g}' for x in c['k_m_low'])}")
+    lines.append(f"  {'k_m_bar':<10} {', '.join(f'{x:.5g}' for x in c['k_m_bar'])}")
     lines.append("")
-    lines.append("CERTIFIED: the gains satisfy DC1-DC4 and Theorem 1" if v.certified else
-                 "NOT CERTIFIED: the sufficient conditions DC1-DC4 do not all hold for these gains")
+    lines.append("DC1-DC4 as printed")
+    lines += _condition_rows(v.conditions)
+    cc = v.corrected.constants
+    lines.append("")
+    lines.append(f"Corrected constants (docs/certificate.md): delta_bar' = {cc['delta_bar']:.6g}, "
+                 f"c*' = {cc['c_star']:.6g}, eps_low' = {cc['eps_low']:.6g}, Property 3 {cc['property_3']}")
+    lines.append("DC1-DC4 with the corrected constants")
+    lines += _condition_rows(v.corrected.conditions)
+    lines.append("")
+    lines += verdict_lines(v)
     return "\n".join(lines)

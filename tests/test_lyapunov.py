@@ -1,4 +1,4 @@
-"""Issue 5: symbolic V, U, W; Lemma 3 along trajectories and by the falsifier; the gain frontier."""
+"""Symbolic V, U, W; Lemma 3 along trajectories and by the falsifier; the gain frontier."""
 from __future__ import annotations
 
 import json
@@ -26,7 +26,7 @@ def designed_path3():
     pc = problem_constants(system)
     gains = design_gains(pc).gains
     v = verify_gains(pc, gains)
-    assert v.certified
+    assert all(v.corrected.conditions[k]["holds"] for k in ("DC1", "DC2", "DC3", "DC4", "small_gain"))
     lf = LyapunovFunctions(ClosedLoop(system, gains), lyapunov_constants(v, gains, system))
     return system, gains, lf
 
@@ -85,6 +85,14 @@ def test_dot_U_holds_on_everything_tried_for_designed_gains(designed_path3):
     _, _, lf = designed_path3
     res = falsify(lf, "dot_U", samples=2000, starts=4, seed=1)
     assert res.holds and res.witness is None and res.worst_violation <= 0
+
+
+def test_corrected_dot_U_holds_on_everything_tried_for_designed_gains(designed_path3):
+    """dU/ds <= -c*' U + c_Delta ||e~_s1||^2 with c*' = c / (2 delta_bar') - 2 iota b~ (corrected Lemma 3)."""
+    _, gains, lf = designed_path3
+    assert lf.const.c_star_corrected == pytest.approx(gains.iota * 0.1, rel=1e-3)  # the design's c*' = iota b~
+    res = falsify(lf, "dot_U", samples=2000, starts=4, seed=2, rhs="rhs_U_corrected")
+    assert res.holds and res.worst_violation <= 0
 
 
 def test_dot_W_as_printed_is_violated_and_the_counterexample_is_real(designed_path3):
@@ -161,14 +169,15 @@ def test_certify_cli_contract(tmp_path):
     assert res.returncode == 0, res.stderr
     doc = json.loads(res.stdout)
     names = {c["name"] for c in doc["claims"]}
-    assert {"U_equals_V", "U_lower", "U_upper", "W_lower", "W_upper", "dot_U", "dot_W"} <= names
+    assert {"U_equals_V", "U_lower", "U_upper", "W_lower", "W_upper", "dot_U", "dot_W", "tau_bounded"} <= names
     for c in doc["claims"]:
         assert set(c) >= {"name", "label", "holds", "checked_by", "printed", "corrected", "witness"}
-        assert c["checked_by"] in ("symbolic", "exact", "sampled+ipopt")
+        assert c["checked_by"] in ("symbolic", "exact", "sampled+ipopt", "linearisation")
     by = {c["name"]: c for c in doc["claims"]}
     assert by["U_equals_V"]["holds"] is False and by["U_upper"]["holds"] is False
     assert len(by["U_upper"]["witness"]["e_r"]) == 12
-    assert doc["certified"] is False
+    assert doc["certified"] is False and doc["paper_certified"] is False
+    assert by["tau_bounded"]["verdict"] == "holds"
     assert set(doc["trajectory"]) >= {"dot_U_min_slack", "dot_W_min_slack"}
     assert doc["late_phase"]["verdict"] == "bounded"   # path: lambda = 1, 3 inside the paper gains' window
     assert doc["frontier"]["scale"] is not None and doc["frontier"]["certified_over_frontier_log10"] > 10
@@ -186,6 +195,7 @@ def test_certify_designed_gains_reports_the_dot_W_counterexample(tmp_path):
     by = {c["name"]: c for c in doc["claims"]}
     assert doc["certified"] is True
     assert by["dot_U"]["holds"] is True and by["dot_U"]["witness"] is None
+    assert by["dot_U"]["corrected_holds"] is True and by["dot_U"]["worst_violation_corrected"] <= 0
     assert by["dot_W"]["holds"] is False and by["dot_W"]["printed"] > 0
     assert by["dot_W"]["corrected"] <= 0 and by["dot_W"]["corrected_holds"] is True
     assert set(by["dot_W"]["witness"]) >= {"e_s", "theta_tilde", "q"}

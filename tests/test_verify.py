@@ -1,4 +1,5 @@
-"""Issue 3: constants, DC1-DC4, the small-gain certificate and gain design."""
+"""Constants, DC1-DC4 as printed, the small-gain certificate and gain design (printed conditions;
+the corrected ones are in test_certificate.py)."""
 from __future__ import annotations
 
 import json
@@ -10,6 +11,7 @@ import numpy as np
 import pytest
 
 from conftest import PAPER, run_cli, run_json, variant
+from independent import laplacian_of, proven_k_m, recheck_corrected
 from dptco_sym.design import DesignSettings, closed_form_c_star, design_gains
 from dptco_sym.graph import Graph, edges_of
 from dptco_sym.schedule import Schedule
@@ -25,20 +27,21 @@ def test_paper_constants_and_verdict():
     assert c["delta_low"] == pytest.approx(2.03125) and c["b_tilde"] == pytest.approx(0.1)
     assert c["rho_c"] == 4.0 and c["varrho_c"] == 4.0 and c["b"] == 5.0 and c["b_prime"] == 2.5
     assert c["k_m_bar"] == pytest.approx([2.6300] * 6, abs=5e-5)
-    # c* implied by c = 1.3, iota = 2.44 (NOTES.md point 7), written out by hand
+    # c* implied by c = 1.3, iota = 2.44, written out by hand
     c_star = (1.3 - 4 * 2.44 * 0.1 - 4 * 8.625 * 2.44 * 0.1) / (2 * 8.625)
     assert c["c_star"] == pytest.approx(c_star) and c_star < 0
     assert doc["conditions"]["DC1"]["holds"] is True
     assert doc["conditions"]["DC2"]["holds"] is False
     for k in ("DC3", "DC4", "small_gain"):
         assert doc["conditions"][k]["holds"] is False and "c*" in doc["conditions"][k]["reason"]
-    assert doc["certified"] is False
+    assert doc["certified"] is False and doc["paper_certified"] is False
 
 
 def test_verify_table_names_the_failures():
     res = run_cli("verify", PAPER)
     assert res.returncode == 0
-    assert "DC2        NO" in res.stdout and "orders of magnitude" in res.stdout and "NOT CERTIFIED" in res.stdout
+    assert "DC2        NO" in res.stdout and "orders of magnitude" in res.stdout
+    assert "certified by the corrected proof: no" in res.stdout
 
 
 # ---------------------------------------------------- independent re-check
@@ -80,15 +83,15 @@ def hand_optimum_k2(pc: ProblemConstants, margin: float) -> float:
 
 def test_design_paper_passes_independent_recheck_and_hand_optimum(tmp_path):
     out = tmp_path / "designed.toml"
-    doc = run_json("design", PAPER, "--json", "--write", out)
+    doc = run_json("design", PAPER, "--json", "--write", out, "--conditions", "paper")
     g = doc["gains"]
-    assert doc["solver"]["success"] and doc["verification"]["certified"] is True
+    assert doc["solver"]["success"] and doc["verification"]["paper_certified"] is True
     const = doc["verification"]["constants"]
     kmb = np.array(const["k_m_bar"])
     chk = recheck(const, g, kmb)
     assert all(chk[k] for k in ("DC1", "DC2", "DC3", "DC4", "eq_k")), chk
     assert chk["c_star"] == pytest.approx(g["c_star"], rel=1e-9)
-    # margins of CONTRACT.md: iota >= 2(1 + m) and each starred gain >= (1 + m) x its bound
+    # margins: iota >= 2(1 + m) and each starred gain >= (1 + m) x its bound
     assert g["iota"] >= 2 * 1.01 * (1 - 1e-12)
     # hand-derived optimum (closed-form c*), within 0.5 %
     from dptco_sym.scenario import load_scenario
@@ -100,13 +103,13 @@ def test_design_paper_passes_independent_recheck_and_hand_optimum(tmp_path):
     # --write gives a scenario whose gains verify as certified
     written = tomllib.loads(out.read_text())
     assert written["gains"]["k2"] == pytest.approx(g["k2"])
-    assert run_json("verify", out, "--json")["certified"] is True
+    assert run_json("verify", out, "--json")["paper_certified"] is True
 
 
 def test_design_optimum_over_c_star_by_brute_force(paper_system):
     """Second method: a dense scan over c* at the optimal iota gives the same max k2."""
     pc = problem_constants(paper_system)
-    res = design_gains(pc, DesignSettings(margin=0.01))
+    res = design_gains(pc, DesignSettings(margin=0.01, conditions="paper"))
     iota = 2 * 1.01
     best = np.inf
     for cstar in np.geomspace(0.01, 10, 20001):
@@ -167,17 +170,20 @@ def test_design_on_other_graphs_certifies(tmp_path, graph):
             d["network"]["graph"] = graph
     path = variant(tmp_path, edit)
     doc = run_json("design", path, "--json")
-    const = doc["verification"]["constants"]
-    chk = recheck(const, doc["gains"], np.array(const["k_m_bar"]))
-    assert all(chk[k] for k in ("DC1", "DC2", "DC3", "DC4", "eq_k"))
-    assert doc["verification"]["certified"]
+    ver = doc["verification"]
+    const = ver["constants"]
+    k_low, k_bar = proven_k_m(ver)
+    ref = recheck_corrected(laplacian_of(tomllib.loads(path.read_text())), const["rho_c"], const["varrho_c"],
+                            const["b_tilde"], k_low, k_bar, doc["gains"])
+    assert ref["holds"], ref
+    assert ver["certified"]
 
 
 def test_heterogeneous_agents(tmp_path):
     def edit(d):
         d["model"]["theta_bounds"] = [[[1.0, 2.0], [0.05, 0.2], [0.2, 0.5]]] * 3 + [[[1.0, 3.0], [0.05, 0.3], [0.2, 0.8]]] * 3
         d["objective"]["s1"] = [1, 1, 1, 2, 2, 2]
-    doc = run_json("design", variant(tmp_path, edit), "--json")
+    doc = run_json("design", variant(tmp_path, edit), "--json", "--conditions", "paper")
     const = doc["verification"]["constants"]
     kmb = np.array(const["k_m_bar"])
     assert kmb[3] > kmb[0]
@@ -273,7 +279,7 @@ def test_design_on_a_long_cycle_where_gains_reach_1e20(tmp_path):
         d["network"] = {"n_agents": 48, "graph": "cycle"}
         d["objective"]["formation"] = "polygon"
         d["initial"]["y"] = [[float(i % 5), float(i % 7)] for i in range(48)]
-    doc = run_json("design", variant(tmp_path, edit), "--json")
-    assert doc["verification"]["certified"] and max(doc["gains"]["k2"]) > 1e20
+    doc = run_json("design", variant(tmp_path, edit), "--json", "--conditions", "paper")
+    assert doc["verification"]["paper_certified"] and max(doc["gains"]["k2"]) > 1e20
     const = doc["verification"]["constants"]
     assert all(recheck(const, doc["gains"], np.array(const["k_m_bar"]))[k] for k in ("DC1", "DC2", "DC3", "DC4"))
