@@ -246,9 +246,10 @@ def _claims_W(pc) -> list[dict]:
                "exact", pc.eps_low, pc.eps_low_corrected,
                note=f"Lambda_s = diag(I, M(q), I); k_mlow from Property 3 ({proven}). corrected: the lower "
                     f"constant of W' = ||e~_s1||^2 + e~_s2' M e~_s2 + ||theta~||^2 / 2, min(1/2, min_i k_mlow^i) "
-                    f"= {min(0.5, float(np.min(k_low))):.6g}"),
+                    f"= {pc.eps_low_corrected:.6g}" + ("" if pc.k_m_low_proven is None else
+                                                       f" (proven: {min(0.5, float(np.min(k_low))):.6g})")),
         _claim("W_upper", "eq:delta", pc.eps_bar >= max(1.0, float(pc.k_m_bar.max())) * (1 - 1e-12),
-               "exact", pc.eps_bar, max(1.0, float(pc.k_m_bar_for("corrected").max())),
+               "exact", pc.eps_bar, pc.eps_bar,
                note=f"k_mbar from Property 3 ({proven})"),
     ]
 

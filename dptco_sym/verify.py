@@ -103,8 +103,7 @@ class ProblemConstants:
     @property
     def eps_low_corrected(self) -> float:
         """Lower constant of W' = ||e~_s1||^2 + e~_s2' M e~_s2 + ||theta~||^2 / 2."""
-        k_low = self.k_m_low if self.k_m_low_proven is None else self.k_m_low_proven
-        return min(0.5, float(np.min(k_low)))
+        return min(0.5, float(np.min(self.k_m_low)))
 
     @property
     def A(self) -> float:
@@ -144,8 +143,8 @@ class ProblemConstants:
         return 4 * c**2 * self.B
 
     def k_m_bar_for(self, conditions: str) -> np.ndarray:
-        """Property 3's k_mbar used by a set of conditions: the proven bound for the corrected
-        ones where there is one."""
+        """Property 3's k_mbar that a design on a set of conditions must satisfy: the proven bound
+        for the corrected ones where there is one, so that the proof holds with it."""
         if conditions == "corrected" and self.k_m_bar_proven is not None:
             return np.asarray(self.k_m_bar_proven, dtype=float)
         return np.asarray(self.k_m_bar, dtype=float)
@@ -231,11 +230,13 @@ class DCBounds:
         return cls(c, c_star, cD, cs, Q, k1b, Q * k_m_bar / 2, sigma)
 
 
-def _conditions(pc: ProblemConstants, g: Gains, conditions: str, slack: float) -> tuple[dict, dict]:
+def _conditions(pc: ProblemConstants, g: Gains, conditions: str, slack: float,
+                k_m_bar: np.ndarray | None = None) -> tuple[dict, dict]:
     """Constants and DC1-DC4, small gain (eq:k, eq:O_s) in the printed closed forms, with the
-    printed or the corrected constants; a strict inequality holds when it clears ``slack``."""
+    printed or the corrected constants; a strict inequality holds when it clears ``slack``.
+    ``k_m_bar`` defaults to Property 3's attained values."""
     bt, dl = pc.b_tilde, pc.delta_low
-    k_m_bar = pc.k_m_bar_for(conditions)
+    k_m_bar = np.asarray(pc.k_m_bar if k_m_bar is None else k_m_bar, dtype=float)
     c_star = pc.c_star_of(g.c, g.iota, conditions)
     cD, cs = pc.c_Delta(g.c), pc.c_s(g.c)
     k1_star = g.k1 - bt * g.iota - 1.0
@@ -356,23 +357,30 @@ def verify_gains(pc: ProblemConstants, g: Gains) -> Verification:
     }
     corr_const, corr = _conditions(pc, g, "corrected", SOUND_SLACK)
     proven = pc.property_3_proven
-    k_low = pc.k_m_low if pc.k_m_low_proven is None else pc.k_m_low_proven
     corr_constants = {
         "delta_bar": pc.delta_bar_sharp, "delta_low": pc.delta_low, "eps_low": pc.eps_low_corrected,
-        "eps_bar": max(1.0, float(np.max(pc.k_m_bar_for("corrected")))),
-        "k_m_low": [float(x) for x in k_low], "k_m_bar": [float(x) for x in pc.k_m_bar_for("corrected")],
-        "property_3": "proven" if proven else "sampled", **corr_const,
+        "eps_bar": pc.eps_bar, "property_3": "proven" if proven else "sampled", **corr_const,
     }
     holds = _all_hold(corr)
+    holds_proven = False
+    if proven:
+        # the proof itself: the same conditions with the proven enclosures of k_mlow, k_mbar
+        corr_constants["k_m_low_proven"] = [float(x) for x in pc.k_m_low_proven]
+        corr_constants["k_m_bar_proven"] = [float(x) for x in pc.k_m_bar_proven]
+        corr_constants["eps_low_proven"] = min(0.5, float(np.min(pc.k_m_low_proven)))
+        holds_proven = _all_hold(_conditions(pc, g, "corrected", SOUND_SLACK, pc.k_m_bar_proven)[1])
     if not holds:
         failing = [k for k in ("DC1", "DC2", "DC3", "DC4", "small_gain") if not corr[k]["holds"]]
         reason = f"the corrected conditions fail: {', '.join(failing)}"
     elif not proven:
         reason = ("the corrected conditions hold with Property 3 bounds from a numeric search, which is not "
                   "a proof: validated, not certified")
+    elif not holds_proven:
+        reason = ("the corrected conditions hold with the attained Property 3 values but not with their proven "
+                  "enclosures: validated, not certified")
     else:
-        reason = "every step of the corrected Lemma 3 and Theorem 1 holds"
-    corrected = CorrectedVerification(corr_constants, corr, bool(holds and proven), reason)
+        reason = "every step of the corrected Lemma 3 and Theorem 1 holds (Property 3 bounds proven)"
+    corrected = CorrectedVerification(corr_constants, corr, bool(holds and holds_proven), reason)
     return Verification(constants, printed, _all_hold(printed), corrected)
 
 

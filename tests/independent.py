@@ -78,5 +78,6 @@ def recheck_corrected(L: np.ndarray, rho_c: float, varrho_c: float, b_tilde: flo
 
 
 def proven_k_m(doc: dict):
-    corr = doc["corrected"]["constants"]
-    return corr["k_m_low"], corr["k_m_bar"]
+    """The proven Property 3 enclosures of a verify document (the attained values where none)."""
+    corr, const = doc["corrected"]["constants"], doc["constants"]
+    return corr.get("k_m_low_proven", const["k_m_low"]), corr.get("k_m_bar_proven", const["k_m_bar"])

@@ -65,9 +65,8 @@ def test_corrected_constants_match_independent_derivation(tmp_path, name):
     doc = run_json("verify", path, "--json")
     scen = tomllib.loads(path.read_text())
     c = doc["constants"]
-    k_low, k_bar = proven_k_m(doc)
-    ref = recheck_corrected(laplacian_of(scen), c["rho_c"], c["varrho_c"], c["b_tilde"], k_low, k_bar,
-                            scen["gains"])
+    ref = recheck_corrected(laplacian_of(scen), c["rho_c"], c["varrho_c"], c["b_tilde"], c["k_m_low"],
+                            c["k_m_bar"], scen["gains"])
     corr = doc["corrected"]["constants"]
     for key in ("delta_bar", "c_star", "eps_low"):
         assert corr[key] == pytest.approx(ref[key], rel=1e-8), key
