@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import json
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
 
 import numpy as np
@@ -41,20 +41,98 @@ def lyapunov_constants(v: Verification, gains: Gains, system: NetworkedSystem) -
     corr = v.corrected
     return LyapunovConstants(
         c_star=c["c_star"], c_Delta=c["c_Delta"], c_s=c["c_s"],
-        k_tilde=float(v.conditions["small_gain"]["k_tilde"]), delta=c["delta"], delta_bar=c["delta_bar"],
+        k_tilde=float(v.conditions["small_gain"].k_tilde), delta=c["delta"], delta_bar=c["delta_bar"],
         delta_low=c["delta_low"], eps_bar=c["eps_bar"], eps_low=c["eps_low"],
         sigma_max=float(gains.sigma.max()), theta_norm2=float(np.sum(system.theta**2)),
         c_star_corrected=corr.constants["c_star"],
-        k_tilde_corrected=float(corr.conditions["small_gain"]["k_tilde"]))
+        k_tilde_corrected=float(corr.conditions["small_gain"].k_tilde))
 
 
-def _claim(name, label, holds, checked_by, printed, corrected, witness=None, **extra) -> dict:
-    def num(x):
-        return None if x is None or not math.isfinite(float(x)) else float(x)
-    d = {"name": name, "label": label, "holds": bool(holds), "checked_by": checked_by,
-         "printed": num(printed), "corrected": num(corrected), "witness": witness}
-    d.update(extra)
-    return d
+def _num(x) -> float | None:
+    return None if x is None or not math.isfinite(float(x)) else float(x)
+
+
+@dataclass(frozen=True)
+class Claim:
+    """One claim of the paper checked on a scenario: whether it holds, how it was checked, the printed
+    value, a corrected value where the printed one fails, and a witness state that violates it."""
+
+    name: str
+    label: str
+    holds: bool
+    checked_by: str           #: symbolic | exact | sampled+ipopt | linearisation
+    printed: float | None
+    corrected: float | None
+    witness: dict | None = None
+    note: str = ""
+
+    def to_dict(self) -> dict:
+        doc = {"name": self.name, "label": self.label, "holds": bool(self.holds), "checked_by": self.checked_by,
+               "printed": _num(self.printed), "corrected": _num(self.corrected), "witness": self.witness}
+        for f in fields(self)[8:]:
+            v = getattr(self, f.name)
+            doc[f.name] = _num(v) if isinstance(v, float) else v
+        if self.note:
+            doc["note"] = self.note
+        return doc
+
+
+@dataclass(frozen=True)
+class EigenClaim(Claim):
+    """A sandwich bound decided by an eigenvalue, with the closed form of the corrected constant."""
+
+    closed_form: float | None = None
+
+
+@dataclass(frozen=True)
+class InequalityClaim(Claim):
+    """(eq:dot_U) or (eq:dot_W) by the falsifier, as printed and in the corrected form. ``printed`` and
+    ``corrected`` hold the worst violations found (max of derivative minus right-hand side)."""
+
+    worst_violation_printed: float = math.nan
+    worst_violation_corrected: float = math.nan
+    corrected_holds: bool = False
+    corrected_witness: dict | None = None
+    relative_violation: float = math.nan
+    samples: int = 0
+    starts: int = 0
+
+
+@dataclass(frozen=True)
+class TauClaim(Claim):
+    """The bounded-input statement (eq:bound_pi) from the late-phase linearisation."""
+
+    verdict: str = "undecided"        #: holds | fails | undecided
+    exponent: float | None = None     #: tau ~ mu^exponent near T
+    exponent_accuracy: float | None = None
+    rate: float | None = None         #: the late-phase growth rate r of the mapped errors
+
+
+@dataclass(frozen=True)
+class Frontier:
+    """The empirical gain frontier: the smallest common factor on the chosen gains that still converges
+    at T (None when the given gains do not converge), and the bisection's trials."""
+
+    scale: float | None
+    reason: str = ""
+    bracket: tuple[float, float] | None = None
+    gains_scaled: tuple[str, ...] = ()
+    trials: tuple[dict, ...] = ()
+    ratios_log10: dict | None = None           #: log10(designed / frontier) per gain
+    certified_over_frontier_log10: float | None = None
+
+    def to_dict(self) -> dict:
+        doc = {"scale": self.scale, "certified_over_frontier_log10": self.certified_over_frontier_log10,
+               "trials": list(self.trials)}
+        if self.reason:
+            doc["reason"] = self.reason
+        if self.bracket is not None:
+            doc["bracket"] = list(self.bracket)
+        if self.gains_scaled:
+            doc["gains_scaled"] = list(self.gains_scaled)
+        if self.ratios_log10 is not None:
+            doc["ratios_log10"] = self.ratios_log10
+        return doc
 
 
 # ------------------------------------------------------------- convergence
@@ -81,7 +159,7 @@ GAIN_NAMES = ("c", "k1", "k2", "sigma")
 
 
 def frontier(system: NetworkedSystem, direction: Gains | None = None, *, which: tuple[str, ...] = GAIN_NAMES,
-             tol: float = 1e-6, iterations: int = 10, progress=None) -> dict:
+             tol: float = 1e-6, iterations: int = 10, progress=None) -> Frontier:
     """Bisect (in log scale) for the smallest factor on the gains that still converges at T.
 
     ``direction`` defaults to the scenario's gains; ``which`` names the gains the factor multiplies
@@ -106,7 +184,7 @@ def frontier(system: NetworkedSystem, direction: Gains | None = None, *, which: 
     good, why = ok(1.0)
     trials.append({"scale": 1.0, "converged": good, "why": why})
     if not good:
-        return {"scale": None, "reason": f"the given gains do not converge ({why})", "trials": trials}
+        return Frontier(None, f"the given gains do not converge ({why})", trials=tuple(trials))
     lo = 1.0
     while True:
         lo /= 10.0
@@ -115,7 +193,8 @@ def frontier(system: NetworkedSystem, direction: Gains | None = None, *, which: 
         if not g:
             break
         if lo < 1e-8:
-            return {"scale": lo, "reason": "converges for every factor tried (down to 1e-8)", "trials": trials}
+            return Frontier(lo, "converges for every factor tried (down to 1e-8)", gains_scaled=tuple(which),
+                            trials=tuple(trials))
     hi = lo * 10.0
     for _ in range(iterations):
         mid = math.sqrt(lo * hi)
@@ -127,15 +206,15 @@ def frontier(system: NetworkedSystem, direction: Gains | None = None, *, which: 
             lo = mid
         if progress:
             progress()
-    return {"scale": hi, "bracket": [lo, hi], "gains_scaled": list(which), "trials": trials}
+    return Frontier(hi, bracket=(lo, hi), gains_scaled=tuple(which), trials=tuple(trials))
 
 
 # ------------------------------------------------------------- report
 @dataclass
 class CertifyReport:
-    claims: list
+    claims: list[Claim]
     trajectory: dict
-    frontier: dict
+    frontier: Frontier
     certified: bool
     verification: Verification
     design: dict | None
@@ -148,7 +227,8 @@ class CertifyReport:
         return self.verification.paper_certified
 
     def to_dict(self) -> dict:
-        return {"claims": self.claims, "trajectory": self.trajectory, "frontier": self.frontier,
+        return {"claims": [c.to_dict() for c in self.claims], "trajectory": self.trajectory,
+                "frontier": self.frontier.to_dict(),
                 "certified": self.certified, "paper_certified": self.paper_certified,
                 "corrected": self.verification.corrected.to_dict(), "late_phase": self.late_phase}
 
@@ -157,19 +237,19 @@ class CertifyReport:
         lines = [f"{'claim':<13}{'label':<14}{'holds':<7}{'checked by':<15}{'printed':>12}{'corrected':>12}"]
         ineqs = []
         for c in self.claims:
-            if c["name"] in INEQUALITY_CLAIMS:
+            if isinstance(c, InequalityClaim):
                 ineqs.append(c)
                 continue
-            lines.append(f"{c['name']:<13}{c['label']:<14}{'yes' if c['holds'] else 'NO':<7}{c['checked_by']:<15}"
-                         f"{fmt(c['printed']):>12}{fmt(c['corrected']):>12}")
+            lines.append(f"{c.name:<13}{c.label:<14}{'yes' if c.holds else 'NO':<7}{c.checked_by:<15}"
+                         f"{fmt(c.printed):>12}{fmt(c.corrected):>12}")
         if ineqs:
             lines += ["", f"{'inequality':<13}{'label':<14}{'as printed':<12}{'worst violation':>16}"
                           f"{'corrected':>11}{'worst violation':>16}  checked by"]
             for c in ineqs:
                 yes = lambda h: "holds" if h else "FAILS"
-                lines.append(f"{c['name']:<13}{c['label']:<14}{yes(c['holds']):<12}"
-                             f"{fmt(c['worst_violation_printed']):>16}{yes(c['corrected_holds']):>11}"
-                             f"{fmt(c['worst_violation_corrected']):>16}  {c['checked_by']}")
+                lines.append(f"{c.name:<13}{c.label:<14}{yes(c.holds):<12}"
+                             f"{fmt(c.worst_violation_printed):>16}{yes(c.corrected_holds):>11}"
+                             f"{fmt(c.worst_violation_corrected):>16}  {c.checked_by}")
         t = self.trajectory
         lines.append("")
         if t.get("dot_U_min_slack") is not None:
@@ -180,10 +260,10 @@ class CertifyReport:
         else:
             lines.append(f"along the trajectory: no trajectory ({t.get('failure', 'simulation failed')})")
         f = self.frontier
-        if f.get("scale") is not None:
-            lines.append(f"gain frontier: scale {f['scale']:.4g}; certified / frontier = 10^"
-                         f"{f['certified_over_frontier_log10']:.2f}" if f.get("certified_over_frontier_log10")
-                         is not None else f"gain frontier: scale {f['scale']:.4g}")
+        if f.scale is not None:
+            lines.append(f"gain frontier: scale {f.scale:.4g}; designed / frontier = 10^"
+                         f"{f.certified_over_frontier_log10:.2f}" if f.certified_over_frontier_log10
+                         is not None else f"gain frontier: scale {f.scale:.4g}")
         lp = self.late_phase
         if lp.get("rate") is not None:
             lines.append(f"late-phase linearisation: growth rate {lp['rate']:.4g} "
@@ -192,11 +272,7 @@ class CertifyReport:
         return "\n".join(lines)
 
 
-#: claims that are inequalities along the closed loop, checked for the printed and corrected forms
-INEQUALITY_CLAIMS = ("dot_U", "dot_W")
-
-
-def _claims_U(system: NetworkedSystem, pc) -> list[dict]:
+def _claims_U(system: NetworkedSystem, pc) -> list[Claim]:
     """U = V (eq:V vs eq:U, symbolic) and the sandwich bounds of U on psi_1 = 0 (exact eigenvalues)."""
     N, n = system.N, system.n
     L = system.graph.laplacian
@@ -218,8 +294,8 @@ def _claims_U(system: NetworkedSystem, pc) -> list[dict]:
         e[n] = -1.0
         wit = {"e_r": e.tolist(), "U": float(e @ U_matrix(L, n, pc.delta) @ e),
                "V": float(e @ U_matrix(L, n, pc.delta, 1.0) @ e)}
-    claims = [_claim("U_equals_V", "eq:V", diff_zero, how, 1.0, 0.5, wit,
-                     note=note + "; the appendix differentiates V2 as (xi + psi)'(xi_dot + psi_dot), the "
+    claims = [Claim("U_equals_V", "eq:V", diff_zero, how, 1.0, 0.5, wit,
+                    note=note + "; the appendix differentiates V2 as (xi + psi)'(xi_dot + psi_dot), the "
                      "derivative of ||xi + psi||^2 / 2, so the proof uses U of eq:U and the typo is in eq:V. "
                      "printed/corrected: the weight of V2 = ||xi + psi||^2 in V")]
     B = reachable_basis(N, n)
@@ -227,34 +303,35 @@ def _claims_U(system: NetworkedSystem, pc) -> list[dict]:
     ev, vec = np.linalg.eigh(B.T @ P @ B)
     lo_ok = ev[0] >= pc.delta_low * (1 - 1e-12)
     hi_ok = ev[-1] <= pc.delta_bar * (1 + 1e-12)
-    claims.append(_claim("U_lower", "eq:delta", lo_ok, "exact", pc.delta_low, ev[0],
-                         None if lo_ok else {"e_r": (B @ vec[:, 0]).tolist()}))
-    claims.append(_claim("U_upper", "eq:delta", hi_ok, "exact", pc.delta_bar, ev[-1],
-                         None if hi_ok else {"e_r": (B @ vec[:, -1]).tolist()},
-                         closed_form=pc.delta_bar_sharp,
-                         note="largest eigenvalue of U's quadratic form with sum_i e~_v^i = 0; corrected: "
+    claims.append(Claim("U_lower", "eq:delta", lo_ok, "exact", pc.delta_low, ev[0],
+                        None if lo_ok else {"e_r": (B @ vec[:, 0]).tolist()}))
+    claims.append(EigenClaim("U_upper", "eq:delta", hi_ok, "exact", pc.delta_bar, ev[-1],
+                             None if hi_ok else {"e_r": (B @ vec[:, -1]).tolist()},
+                             closed_form=pc.delta_bar_sharp,
+                             note="largest eigenvalue of U's quadratic form with sum_i e~_v^i = 0; corrected: "
                               "delta_bar', the largest eigenvalue of the per-mode forms"))
     return claims
 
 
-def _claims_W(pc) -> list[dict]:
+def _claims_W(pc) -> list[Claim]:
     """Sandwich bounds of W: eigenvalues of Lambda_s = {1} u eig(M(q)) over the box (Property 3)."""
     k_low = pc.k_m_low if pc.k_m_low_proven is None else pc.k_m_low_proven
     proven = "proven" if pc.property_3_proven else "sampled"
     return [
-        _claim("W_lower", "eq:delta", pc.eps_low <= min(1.0, float(pc.k_m_low.min())) * (1 + 1e-12),
+        Claim("W_lower", "eq:delta", pc.eps_low <= min(1.0, float(pc.k_m_low.min())) * (1 + 1e-12),
                "exact", pc.eps_low, pc.eps_low_corrected,
                note=f"Lambda_s = diag(I, M(q), I); k_mlow from Property 3 ({proven}). corrected: the lower "
                     f"constant of W' = ||e~_s1||^2 + e~_s2' M e~_s2 + ||theta~||^2 / 2, min(1/2, min_i k_mlow^i) "
                     f"= {pc.eps_low_corrected:.6g}" + ("" if pc.k_m_low_proven is None else
                                                        f" (proven: {min(0.5, float(np.min(k_low))):.6g})")),
-        _claim("W_upper", "eq:delta", pc.eps_bar >= max(1.0, float(pc.k_m_bar.max())) * (1 - 1e-12),
+        Claim("W_upper", "eq:delta", pc.eps_bar >= max(1.0, float(pc.k_m_bar.max())) * (1 - 1e-12),
                "exact", pc.eps_bar, pc.eps_bar,
                note=f"k_mbar from Property 3 ({proven})"),
     ]
 
 
-def _claims_lemma3(lf: LyapunovFunctions, v: Verification, samples: int, starts: int, radius: float) -> list[dict]:
+def _claims_lemma3(lf: LyapunovFunctions, v: Verification, samples: int, starts: int,
+                   radius: float) -> list[Claim]:
     """(eq:dot_U) and (eq:dot_W) by the falsifier, as printed and in the corrected forms."""
     kw = {"samples": samples, "starts": starts, "radius": radius}
     fU = falsify(lf, "dot_U", **kw)
@@ -262,17 +339,17 @@ def _claims_lemma3(lf: LyapunovFunctions, v: Verification, samples: int, starts:
     fW = falsify(lf, "dot_W", **kw)
     fWh = falsify(lf, "dot_W", derivative="dW_half", rhs="rhs_W_half", **kw)
     hyp = ("the corrected DC1-DC4 hold for these gains" if all(
-        v.corrected.conditions[k]["holds"] for k in ("DC1", "DC2", "DC3", "DC4", "small_gain")) else
+        c.holds for c in v.corrected.conditions.values()) else
         "the corrected DC1-DC4 do not hold for these gains, so Lemma 3 does not promise the inequality")
 
     def ineq(name, label, printed, corrected, note):
-        return _claim(name, label, printed.holds, "sampled+ipopt", printed.worst_violation,
-                      corrected.worst_violation, printed.witness,
-                      worst_violation_printed=printed.worst_violation,
-                      worst_violation_corrected=corrected.worst_violation,
-                      corrected_holds=corrected.holds, corrected_witness=corrected.witness,
-                      relative_violation=printed.worst_relative, samples=printed.n_samples,
-                      starts=printed.n_starts, note=note + f"; {hyp}")
+        return InequalityClaim(name, label, printed.holds, "sampled+ipopt", printed.worst_violation,
+                               corrected.worst_violation, printed.witness, note=note + f"; {hyp}",
+                               worst_violation_printed=printed.worst_violation,
+                               worst_violation_corrected=corrected.worst_violation,
+                               corrected_holds=corrected.holds, corrected_witness=corrected.witness,
+                               relative_violation=printed.worst_relative, samples=printed.n_samples,
+                               starts=printed.n_starts)
 
     return [
         ineq("dot_U", "eq:dot_U", fU, fUc,
@@ -311,16 +388,31 @@ def _trajectory(system: NetworkedSystem, lf: LyapunovFunctions):
     return sim, slacks, traj
 
 
-def _design_and_frontier(system: NetworkedSystem, pc, with_frontier: bool, frontier_gains, progress: bool):
-    """The default (corrected-conditions) design and the gain frontier of the scenario's gains."""
-    try:
-        d = design_gains(pc, DesignSettings())
-        design, cert_gains = d.to_dict(), d.gains
-    except ComputationError as exc:
-        design, cert_gains = {"error": exc.reason}, None
-    front = {"scale": None, "certified_over_frontier_log10": None}
+def designed_over_frontier(designed: Gains, base: Gains, front: Frontier) -> Frontier:
+    """The frontier with log10 of the largest ratio, per gain, between designed gains and the frontier
+    gains (the base gains scaled by the frontier's factor)."""
+    if front.scale is None:
+        return front
+    fg = base.scaled(front.scale, front.gains_scaled or GAIN_NAMES)
+    ratios = {"c": designed.c / fg.c, "k1": float(np.max(designed.k1 / fg.k1)),
+              "k2": float(np.max(designed.k2 / fg.k2)), "sigma": float(np.max(designed.sigma / fg.sigma))}
+    logs = {k: math.log10(r) for k, r in ratios.items()}
+    return replace(front, ratios_log10=logs, certified_over_frontier_log10=max(logs.values()))
+
+
+def _design_and_frontier(system: NetworkedSystem, pc, with_frontier: bool, frontier_gains, progress: bool,
+                         designed: Gains | None):
+    """The design to compare with (``designed``, else the default design on the corrected conditions)
+    and the gain frontier of the scenario's gains."""
+    design = None
+    if designed is None:
+        try:
+            d = design_gains(pc, DesignSettings())
+            design, designed = d.to_dict(), d.gains
+        except ComputationError as exc:
+            design = {"error": exc.reason}
     if not with_frontier:
-        return design, front
+        return design, Frontier(None, "not computed")
     bar = None
     if progress:
         import sys
@@ -331,21 +423,14 @@ def _design_and_frontier(system: NetworkedSystem, pc, with_frontier: bool, front
     fr = frontier(system, which=tuple(frontier_gains), progress=bar.update if bar else None)
     if bar:
         bar.close()
-    front.update(fr)
-    if fr.get("scale") is not None and cert_gains is not None:
-        fg = system.gains.scaled(fr["scale"], tuple(frontier_gains))
-        ratios = {"c": cert_gains.c / fg.c, "k1": float(np.max(cert_gains.k1 / fg.k1)),
-                  "k2": float(np.max(cert_gains.k2 / fg.k2)),
-                  "sigma": float(np.max(cert_gains.sigma / fg.sigma))}
-        front["ratios_log10"] = {k: math.log10(r) for k, r in ratios.items()}
-        front["certified_over_frontier_log10"] = max(front["ratios_log10"].values())
-    return design, front
+    return design, fr if designed is None else designed_over_frontier(designed, system.gains, fr)
 
 
 def certify(system: NetworkedSystem, *, samples: int = 3000, starts: int = 6, radius: float = 10.0,
             with_frontier: bool = True, frontier_gains: tuple[str, ...] = GAIN_NAMES,
-            progress: bool = False) -> CertifyReport:
-    """Run every check on a scenario's own gains (see the module docstring)."""
+            progress: bool = False, designed: Gains | None = None) -> CertifyReport:
+    """Run every check on a scenario's own gains (see the module docstring). ``designed`` replaces the
+    default design as the gains the frontier is compared with (e.g. a tight-certificate design)."""
     pc = problem_constants(system)
     gains = system.gains
     v = verify_gains(pc, gains)
@@ -354,14 +439,14 @@ def certify(system: NetworkedSystem, *, samples: int = 3000, starts: int = 6, ra
     claims = _claims_U(system, pc) + _claims_W(pc) + _claims_lemma3(lf, v, samples, starts, radius)
     claims.append(tau_bounded_claim(system, gains, late))
     sim, slacks, traj = _trajectory(system, lf)
-    design, front = _design_and_frontier(system, pc, with_frontier, frontier_gains, progress)
+    design, front = _design_and_frontier(system, pc, with_frontier, frontier_gains, progress, designed)
     return CertifyReport(claims, traj, front, bool(v.certified), v, design, sim, slacks, late)
 
 
 LATE_PHASE_MAX_STATES = 3000  #: dense eigenvalues beyond this would dominate certify's run time
 
 
-def tau_bounded_claim(system: NetworkedSystem, gains: Gains, late: dict) -> dict:
+def tau_bounded_claim(system: NetworkedSystem, gains: Gains, late: dict) -> TauClaim:
     """The bounded-input statement near T (eq:bound_pi), from the late-phase linearisation.
 
     tau ~ k2 mu^(2 - iota) e~_s2 and the mapped errors grow like exp(r s) with r the late-phase
@@ -377,8 +462,8 @@ def tau_bounded_claim(system: NetworkedSystem, gains: Gains, late: dict) -> dict
     base = {"name": "tau_bounded", "label": "eq:bound_pi", "checked_by": "linearisation", "printed": 2 - iota,
             "witness": None}
     if r is None:
-        return _claim(**base, holds=False, corrected=None, verdict="undecided",
-                      note=f"no late-phase rate ({late.get('note', 'not computed')})")
+        return TauClaim(**base, holds=False, corrected=None, verdict="undecided",
+                        note=f"no late-phase rate ({late.get('note', 'not computed')})")
     if g_inf > 0:
         kappa = 1.0 / g_inf
         exponent, err = 2 - iota + kappa * r, kappa * acc
@@ -386,12 +471,12 @@ def tau_bounded_claim(system: NetworkedSystem, gains: Gains, late: dict) -> dict
         note = (f"tau grows like mu^(2 - iota + r / g_inf) = mu^{exponent:.4g} (+- {err:.2g}) near T, with the "
                 f"late-phase rate r = {r:.4g} and g_inf = lim mu_dot / mu^2 = {g_inf:.4g}; printed: the exponent "
                 "2 - iota that bounded mapped errors give")
-        return _claim(**base, holds=verdict == "holds", corrected=exponent, verdict=verdict, exponent=exponent,
-                      exponent_accuracy=err, rate=r, note=note)
+        return TauClaim(**base, holds=verdict == "holds", corrected=exponent, verdict=verdict, exponent=exponent,
+                        exponent_accuracy=err, rate=r, note=note)
     verdict = "fails" if r > acc else "holds" if r < -acc else "undecided"
-    return _claim(**base, holds=verdict == "holds", corrected=None, verdict=verdict, exponent=None, rate=r,
-                  note=f"mu_dot / mu^2 -> 0 for this schedule, so exp(r s) outgrows every power of mu: the sign "
-                       f"of the late-phase rate r = {r:.4g} (accuracy {acc:.2g}) decides")
+    return TauClaim(**base, holds=verdict == "holds", corrected=None, verdict=verdict, exponent=None, rate=r,
+                    note=f"mu_dot / mu^2 -> 0 for this schedule, so exp(r s) outgrows every power of mu: the sign "
+                         f"of the late-phase rate r = {r:.4g} (accuracy {acc:.2g}) decides")
 
 
 def _late_phase(system: NetworkedSystem, gains: Gains) -> dict:
@@ -401,6 +486,91 @@ def _late_phase(system: NetworkedSystem, gains: Gains) -> dict:
         return {"rate": None, "verdict": None, "note": f"skipped: more than {LATE_PHASE_MAX_STATES} states"}
     lp = late_phase(cl)
     return {"rate": lp.rate, "accuracy": lp.accuracy, "verdict": lp.verdict}
+
+
+def _report_claims(report: CertifyReport) -> list[str]:
+    fmt = lambda x: "-" if x is None else f"{x:.6g}"
+    lines = ["## The paper's claims", "",
+             "| claim | label | holds | checked by | printed | corrected |", "|---|---|---|---|---|---|"]
+    for c in report.claims:
+        lines.append(f"| {c.name} | {c.label} | {'yes' if c.holds else '**no**'} | {c.checked_by} | "
+                     f"{fmt(c.printed)} | {fmt(c.corrected)} |")
+    lines.append("")
+    for c in report.claims:
+        if c.note or c.witness:
+            lines.append(f"- **{c.name}**: {c.note}")
+        if c.witness:
+            w = json.dumps({k: (np.round(v, 6).tolist() if isinstance(v, list) else v) for k, v in c.witness.items()})
+            lines.append(f"  witness: `{w[:600]}{'...' if len(w) > 600 else ''}`")
+    return lines
+
+
+def _report_conditions(v: Verification) -> list[str]:
+    lines = []
+    for title, conds in (("as printed", v.conditions),
+                         ("with the corrected constants (the sound verdict)", v.corrected.conditions)):
+        lines += ["", f"## Design criteria for the scenario's gains, {title}", ""]
+        for name, d in conds.items():
+            short = getattr(d, "orders_of_magnitude_short", None)
+            extra = d.reason or (f"{short:.1f} orders of magnitude short" if short is not None else "")
+            lines.append(f"- {name}: {'holds' if d.holds else '**fails**'} {extra}".rstrip())
+    c_star, k_t = v.constants["c_star"], v.conditions["small_gain"].k_tilde
+    if c_star <= 0 or k_t <= 0:
+        lines += ["", f"With these gains c* = {c_star:.4g} and k~ = {k_t:.4g}: "
+                  "the right-hand sides of (eq:dot_U) and (eq:dot_W) then contain growth terms "
+                  "(-c* U >= 0, -k~ W >= 0), so where they hold they hold vacuously; Lemma 3 and "
+                  "Theorem 1 make no promise for these gains."]
+    return lines
+
+
+def _report_trajectory(t: dict) -> list[str]:
+    lines = ["", "## Along the simulated trajectory", ""]
+    if t.get("dot_U_min_slack") is None:
+        return lines + [f"- no trajectory: {t.get('failure', 'the simulation failed')}"]
+    return lines + [
+        f"- minimum slack of (eq:dot_U): {t['dot_U_min_slack']:.4g} "
+        f"({100 * t['dot_U_violated_fraction']:.1f} % of the points violate it); corrected form: "
+        f"{t['dot_U_corrected_min_slack']:.4g}",
+        f"- minimum slack of (eq:dot_W): {t['dot_W_min_slack']:.4g} "
+        f"({100 * t['dot_W_violated_fraction']:.1f} % of the points violate it); corrected form: "
+        f"{t['dot_W_corrected_min_slack']:.4g}",
+        f"- the run {'converges' if t['converged'] else 'does not converge'}: {t['convergence']}; "
+        f"error at T {t['error_at_T']:.3g}"]
+
+
+LATE_PHASE_TEXT = {
+    "bounded": "the scaled errors stay bounded near T.",
+    "growing": "the scaled errors grow like exp({rate:.3g} s) near T, so prescribed-time convergence with bounded "
+               "internal signals fails for these gains on this graph, and the integration cost grows with them.",
+    "undecided": "the gains are too stiff for the eigenvalues to decide the sign.",
+}
+
+
+def _report_late_phase(lp: dict) -> list[str]:
+    if lp.get("rate") is None:
+        return []
+    return ["", "## Late phase, linearised", "",
+            f"The mu-clock loop linearised at its equilibrium for large ell (`dptco_sym.linear`) has "
+            f"largest real part **{lp['rate']:.4g}** (floating-point accuracy {lp['accuracy']:.2g}): "
+            + LATE_PHASE_TEXT[lp["verdict"]].format(rate=lp["rate"])]
+
+
+def _report_frontier(f: Frontier) -> list[str]:
+    lines = ["", "## Sufficient, not necessary", ""]
+    if f.scale is not None:
+        lines.append(f"The smallest common factor on (c, k1, k2, sigma) that still converges at T is "
+                     f"**{f.scale:.4g}** (bisection by simulation).")
+    if f.certified_over_frontier_log10 is not None:
+        lines.append(f"The designed gains exceed those frontier gains by up to "
+                     f"**10^{f.certified_over_frontier_log10:.2f}** "
+                     f"({', '.join(f'{k}: 10^{v:.1f}' for k, v in f.ratios_log10.items())}).")
+    return lines + [
+        "", "DC1-DC4 are sufficient conditions built from worst-case Young and norm bounds "
+        "(every cross term is bounded by its worst alignment, the Laplacian by lambda_2 and lambda_N, "
+        "M(q) by k_mlow and k_mbar over the whole box). A simulation only needs the actual trajectory "
+        "to stay bounded, so gains many orders of magnitude below the certificate still converge. "
+        "When the inequalities of Lemma 3 fail along a converging run, that shows the Lyapunov "
+        "argument is not tight (or, for eq:dot_W, not correct as printed), not that the controller fails.", ""]
 
 
 def write_report(report: CertifyReport, system: NetworkedSystem, out: Path) -> Path:
@@ -423,72 +593,11 @@ def write_report(report: CertifyReport, system: NetworkedSystem, out: Path) -> P
     lines = [f"# Certification report: {sc.name}", "",
              f"Scenario `{sc.path}`: N = {system.N}, model `{sc.model.kind}`, schedule `{sc.schedule.kind}`, "
              f"T = {sc.schedule.T}.", "",
-             *(f"**{line}**" + "  " for line in verdict_lines(report.verification)), "",
-             "## The paper's claims", "",
-             "| claim | label | holds | checked by | printed | corrected |", "|---|---|---|---|---|---|"]
-    for c in report.claims:
-        fmt = lambda x: "-" if x is None else f"{x:.6g}"
-        lines.append(f"| {c['name']} | {c['label']} | {'yes' if c['holds'] else '**no**'} | {c['checked_by']} | "
-                     f"{fmt(c['printed'])} | {fmt(c['corrected'])} |")
-    lines.append("")
-    for c in report.claims:
-        if c.get("note") or c.get("witness"):
-            lines.append(f"- **{c['name']}**: {c.get('note', '')}")
-            if c.get("witness"):
-                w = json.dumps({k: (np.round(v, 6).tolist() if isinstance(v, list) else v)
-                                for k, v in c["witness"].items()})
-                lines.append(f"  witness: `{w[:600]}{'...' if len(w) > 600 else ''}`")
-    for title, conds in (("as printed", report.verification.conditions),
-                         ("with the corrected constants (the sound verdict)", report.verification.corrected.conditions)):
-        lines += ["", f"## Design criteria for the scenario's gains, {title}", ""]
-        for name, d in conds.items():
-            extra = d.get("reason") or (f"{d['orders_of_magnitude_short']:.1f} orders of magnitude short"
-                                        if "orders_of_magnitude_short" in d else "")
-            lines.append(f"- {name}: {'holds' if d['holds'] else '**fails**'} {extra}".rstrip())
-    c = report.verification.constants
-    k_t = report.verification.conditions["small_gain"].get("k_tilde")
-    if c["c_star"] <= 0 or (k_t is not None and k_t <= 0):
-        lines += ["", f"With these gains c* = {c['c_star']:.4g} and k~ = {k_t:.4g}: "
-                  "the right-hand sides of (eq:dot_U) and (eq:dot_W) then contain growth terms "
-                  "(-c* U >= 0, -k~ W >= 0), so where they hold they hold vacuously; Lemma 3 and "
-                  "Theorem 1 make no promise for these gains."]
-    t = report.trajectory
-    lines += ["", "## Along the simulated trajectory", ""]
-    if t.get("dot_U_min_slack") is not None:
-        lines += [f"- minimum slack of (eq:dot_U): {t['dot_U_min_slack']:.4g} "
-                  f"({100 * t['dot_U_violated_fraction']:.1f} % of the points violate it)",
-                  f"- minimum slack of (eq:dot_W): {t['dot_W_min_slack']:.4g} "
-                  f"({100 * t['dot_W_violated_fraction']:.1f} % of the points violate it)",
-                  f"- the run {'converges' if t['converged'] else 'does not converge'}: {t['convergence']}; "
-                  f"error at T {t['error_at_T']:.3g}"]
-    lp = report.late_phase
-    if lp.get("rate") is not None:
-        lines += ["", "## Late phase, linearised", "",
-                  f"The mu-clock loop linearised at its equilibrium for large ell (`dptco_sym.linear`) has "
-                  f"largest real part **{lp['rate']:.4g}** (floating-point accuracy {lp['accuracy']:.2g}): "
-                  + {"bounded": "the scaled errors stay bounded near T.",
-                     "growing": f"the scaled errors grow like exp({lp['rate']:.3g} s) near T, so prescribed-time "
-                                "convergence with bounded internal signals fails for these gains on this graph, "
-                                "and the integration cost grows with them.",
-                     "undecided": "the gains are too stiff for the eigenvalues to decide the sign."}[lp["verdict"]]]
-    f = report.frontier
-    lines += ["", "## Sufficient, not necessary", ""]
-    if f.get("scale") is not None:
-        lines.append(f"The smallest common factor on (c, k1, k2, sigma) that still converges at T is "
-                     f"**{f['scale']:.4g}** (bisection by simulation).")
-        if f.get("certified_over_frontier_log10") is not None:
-            lines.append(f"The design on the corrected conditions (`dptco design`, margin 1 %) exceeds those frontier gains by up to "
-                         f"**10^{f['certified_over_frontier_log10']:.2f}** "
-                         f"({', '.join(f'{k}: 10^{v:.1f}' for k, v in f['ratios_log10'].items())}).")
-    lines += ["", "DC1-DC4 are sufficient conditions built from worst-case Young and norm bounds "
-              "(every cross term is bounded by its worst alignment, the Laplacian by lambda_2 and lambda_N, "
-              "M(q) by k_mlow and k_mbar over the whole box). A simulation only needs the actual trajectory "
-              "to stay bounded, so gains many orders of magnitude below the certificate still converge. "
-              "When the inequalities of Lemma 3 fail along a converging run, that shows the Lyapunov "
-              "argument is not tight (or, for eq:dot_W, not correct as printed), not that the controller fails.",
-              ""]
-    for fig in figs:
-        lines.append(f"![{fig}]({fig})")
+             *(f"**{line}**" + "  " for line in verdict_lines(report.verification)), ""]
+    lines += _report_claims(report) + _report_conditions(report.verification)
+    lines += _report_trajectory(report.trajectory) + _report_late_phase(report.late_phase)
+    lines += _report_frontier(report.frontier)
+    lines += [f"![{fig}]({fig})" for fig in figs]
     path = out / "report.md"
     path.write_text("\n".join(lines) + "\n")
     return path

@@ -184,7 +184,7 @@ def _design_conditions_hold(v: Verification, conditions: str) -> bool:
     whether Property 3 is proven is reported by the verdict, not a design failure."""
     if conditions == "paper":
         return v.paper_certified
-    return all(v.corrected.conditions[k]["holds"] for k in ("DC1", "DC2", "DC3", "DC4", "small_gain"))
+    return all(c.holds for c in v.corrected.conditions.values())
 
 
 def _k2_rounded_up(k1, k2_star, k_m_bar) -> np.ndarray:

@@ -26,11 +26,11 @@ def reproduce(out: Path, progress: bool = True) -> int:
     print(f"dptco reproduce: {sc.name} (N = {system.N}, graph {sc.network.graph}, T = {sc.schedule.T} s)")
 
     v = verify(system)
-    failed = [k for k, d in v.corrected.conditions.items() if not d["holds"]]
+    failed = [k for k, d in v.corrected.conditions.items() if not d.holds]
     print(f"[verify] paper gains c = {sc.gains.c}, iota = {sc.gains.iota}, k1 = {sc.gains.k1[0]}, "
           f"k2 = {sc.gains.k2[0]}, sigma = {sc.gains.sigma[0]}; failing (corrected): {', '.join(failed) or 'none'}")
     print(f"         implied c* = {v.constants['c_star']:.4f} as printed, c*' = {v.corrected.constants['c_star']:.4f} "
-          f"corrected (DC2 needs c > {v.corrected.conditions['DC2']['required']:.4f})")
+          f"corrected (DC2 needs c > {v.corrected.conditions['DC2'].required:.4f})")
     for line in verdict_lines(v):
         print(f"         {line}")
 

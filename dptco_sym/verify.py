@@ -195,15 +195,116 @@ def _num(x) -> float | None:
     return x if math.isfinite(x) else None
 
 
-def _cond(holds: bool, required, actual, **extra) -> dict:
-    ratio = None
-    if required is not None and actual is not None and required not in (0,) and math.isfinite(required):
-        ratio = actual / required
-    doc = {"holds": bool(holds), "required": _num(required), "actual": _num(actual), "ratio": _num(ratio)}
-    if not holds and ratio is not None and ratio > 0:
-        doc["orders_of_magnitude_short"] = _num(-math.log10(ratio)) if ratio < 1 else 0.0
-    doc.update(extra)
-    return doc
+def _floats(xs) -> list[float]:
+    return [float(x) for x in xs]
+
+
+@dataclass(frozen=True)
+class Condition:
+    """One design criterion (DC1, DC2, DC3, or a part of DC4): whether it holds, the required and
+    the actual value, the rule, and the reason when it cannot be evaluated."""
+
+    holds: bool
+    required: float | None
+    actual: float | None
+    rule: str = ""
+    reason: str = ""
+
+    @property
+    def ratio(self) -> float | None:
+        r, a = self.required, self.actual
+        if r is None or a is None or r == 0 or not math.isfinite(r):
+            return None
+        return a / r
+
+    @property
+    def orders_of_magnitude_short(self) -> float | None:
+        """log10(required / actual) for a failure that a larger gain would mend."""
+        r = self.ratio
+        if self.holds or r is None or r <= 0:
+            return None
+        return _num(-math.log10(r)) if r < 1 else 0.0
+
+    def to_dict(self) -> dict:
+        doc = {"holds": bool(self.holds), "required": _num(self.required), "actual": _num(self.actual),
+               "ratio": _num(self.ratio)}
+        if self.orders_of_magnitude_short is not None:
+            doc["orders_of_magnitude_short"] = self.orders_of_magnitude_short
+        if self.rule:
+            doc["rule"] = self.rule
+        if self.reason:
+            doc["reason"] = self.reason
+        return doc
+
+
+@dataclass(frozen=True)
+class DC2Condition(Condition):
+    """DC2 (eq:c) with the rate c* it implies."""
+
+    c_star: float = math.nan
+
+    def to_dict(self) -> dict:
+        return {**super().to_dict(), "c_star": _num(self.c_star)}
+
+
+@dataclass(frozen=True)
+class DC4Condition(Condition):
+    """DC4 (eq:k-1, eq:k_12^*): k1 and the per-agent k2 with their starred values and bounds.
+    The bounds are None when c* <= 0 (DC2 fails)."""
+
+    k1_star: tuple[float, ...] = ()
+    k2_star: tuple[float, ...] = ()
+    k1: Condition | None = None
+    k2: tuple[Condition, ...] = ()
+    k1_star_bound: float | None = None
+    k2_star_bound: tuple[float, ...] = ()
+
+    def to_dict(self) -> dict:
+        doc = {**super().to_dict(), "k1_star": list(self.k1_star), "k2_star": list(self.k2_star)}
+        if self.k1 is not None:
+            doc.update(k1=self.k1.to_dict(), k2=[c.to_dict() for c in self.k2], k1_star_bound=self.k1_star_bound,
+                       k2_star_bound=list(self.k2_star_bound))
+        return doc
+
+
+@dataclass(frozen=True)
+class SmallGain:
+    """The small-gain test (eq:k) with the O-condition (eq:O_s) and the gains l1, l2, k~ of
+    (eq:con1), (eq:con2). Values that cannot be formed (c* <= 0, k~ <= 0) are None."""
+
+    holds: bool
+    k_tilde: float
+    k_tilde_1: float
+    k_tilde_2: float
+    l1: float | None
+    l2: float | None
+    l1_l2: float | None
+    O_s_sup: float | None = None   #: sup (gamma_1 + gamma_2) / min(alpha_1, alpha_2) = 2 / min(c*, k~)
+    reason: str = ""
+
+    required = 1.0
+
+    @property
+    def actual(self) -> float | None:
+        return self.l1_l2
+
+    @property
+    def ratio(self) -> float | None:
+        return None
+
+    def to_dict(self) -> dict:
+        doc = {"holds": bool(self.holds), "l1": _num(self.l1), "l2": _num(self.l2), "k_tilde": _num(self.k_tilde),
+               "k_tilde_1": _num(self.k_tilde_1), "k_tilde_2": _num(self.k_tilde_2), "l1_l2": _num(self.l1_l2)}
+        if self.l1_l2 is not None:
+            doc["eq_k"] = {"holds": bool(self.l1_l2 < 1), "required": 1.0, "actual": _num(self.l1_l2)}
+            doc["eq_O_s"] = {"holds": self.O_s_sup is not None, "sup_ratio": _num(self.O_s_sup)}
+        if self.reason:
+            doc["reason"] = self.reason
+        return doc
+
+
+#: the names of the conditions, in order
+CONDITION_NAMES = ("DC1", "DC2", "DC3", "DC4", "small_gain")
 
 
 @dataclass(frozen=True)
@@ -243,65 +344,59 @@ def _conditions(pc: ProblemConstants, g: Gains, conditions: str, slack: float,
     k2_star = k2_star_exact(g.k1, g.k2, k_m_bar)
     up = 1.0 + slack
     const = {"c_star": c_star, "c_Delta": cD, "c_s": cs}
-    conds: dict = {}
-    conds["DC1"] = _cond(g.iota > 2.0 * up, 2.0, g.iota, rule="iota > 2")
+    conds: dict = {"DC1": Condition(g.iota > 2.0 * up, 2.0, g.iota, rule="iota > 2")}
     alpha, beta = pc.dc2_affine(g.iota, conditions)
-    db_name = "delta_bar" if conditions == "paper" else "delta_bar'"
-    conds["DC2"] = _cond(g.c > beta * up, beta, g.c, c_star=c_star,
-                         rule=(f"c = 2 {db_name} c* + 4 iota b~ (1 + delta_bar) with c* > 0, i.e. c > 4 iota b~ (1 + delta_bar)"
-                               if conditions == "paper" else
-                               "c = 2 delta_bar' (c*' + 2 iota b~) with c*' > 0, i.e. c > 4 iota b~ delta_bar'"))
-    k_tilde1 = 2 * k1_star.min() - cs
+    conds["DC2"] = DC2Condition(
+        g.c > beta * up, beta, g.c, c_star=c_star,
+        rule=("c = 2 delta_bar c* + 4 iota b~ (1 + delta_bar) with c* > 0, i.e. c > 4 iota b~ (1 + delta_bar)"
+              if conditions == "paper" else
+              "c = 2 delta_bar' (c*' + 2 iota b~) with c*' > 0, i.e. c > 4 iota b~ delta_bar'"))
+    k_tilde1 = float(2 * k1_star.min() - cs)
     k_tilde2 = 2 * float(np.min(k2_star / k_m_bar))
     k_tilde = min(k_tilde1, k_tilde2, float(g.sigma.min()))
-    if not conds["DC2"]["holds"]:
+    if not conds["DC2"].holds:
         why = f"c* = {c_star:.6g} <= 0 (DC2 fails), so the bounds involving c_Delta c_s / c* are undefined"
-        conds["DC3"] = {"holds": False, "required": None, "actual": _num(g.sigma.min()), "ratio": None,
-                        "reason": why}
-        conds["DC4"] = {"holds": False, "required": None, "actual": None, "ratio": None, "reason": why,
-                        "k1_star": [float(x) for x in k1_star], "k2_star": [float(x) for x in k2_star]}
-        conds["small_gain"] = {"holds": False, "l1": _num(cD / k_tilde) if k_tilde > 0 else None, "l2": None,
-                               "k_tilde": k_tilde, "k_tilde_1": k_tilde1, "k_tilde_2": k_tilde2,
-                               "l1_l2": None, "reason": why}
+        conds["DC3"] = Condition(False, None, float(g.sigma.min()), reason=why)
+        conds["DC4"] = DC4Condition(False, None, None, reason=why, k1_star=tuple(_floats(k1_star)),
+                                    k2_star=tuple(_floats(k2_star)))
+        conds["small_gain"] = SmallGain(False, k_tilde, k_tilde1, k_tilde2, cD / k_tilde if k_tilde > 0 else None,
+                                        None, None, reason=why)
         return const, conds
     b = DCBounds.of(pc, g.c, c_star, k_m_bar)
-    conds["DC3"] = _cond(g.sigma.min() > b.sigma * up, b.sigma, g.sigma.min(),
-                         rule="sigma_min > max{b~, c_Delta c_s / (c* delta_low)}")
-    k1_ok = k1_star.min() > b.k1_star * up
-    k2_ok = bool(np.all(k2_star > b.k2_star * up))
+    conds["DC3"] = Condition(g.sigma.min() > b.sigma * up, b.sigma, float(g.sigma.min()),
+                             rule="sigma_min > max{b~, c_Delta c_s / (c* delta_low)}")
+    k1_ok = bool(k1_star.min() > b.k1_star * up)
+    k2_ok = [bool(k2_star[i] > b.k2_star[i] * up) for i in range(len(g.k2))]
     k1_required = b.k1_star + bt * g.iota + 1.0
     k2_required = b.k2_star + g.k1**2 * k_m_bar**2 / 2.0 + 0.5
     worst = int(np.argmin(k2_star / b.k2_star))
-    dc4 = _cond(k1_ok and k2_ok, float(k2_required[worst]), float(g.k2[worst]),
-                rule="min_i k1^{i,*} > c_s (c_Delta / (c* delta_low) + 1) / 2 and "
-                     "k2^{i,*} > c_Delta c_s k_mbar^i / (2 c* delta_low)")
-    dc4.update({
-        "k1": _cond(k1_ok, k1_required, float(g.k1.min())),
-        "k2": [_cond(bool(k2_star[i] > b.k2_star[i] * up), float(k2_required[i]), float(g.k2[i]))
-               for i in range(len(g.k2))],
-        "k1_star": [float(x) for x in k1_star], "k1_star_bound": b.k1_star,
-        "k2_star": [float(x) for x in k2_star], "k2_star_bound": [float(x) for x in b.k2_star],
-    })
-    conds["DC4"] = dc4
+    conds["DC4"] = DC4Condition(
+        k1_ok and all(k2_ok), float(k2_required[worst]), float(g.k2[worst]),
+        rule="min_i k1^{i,*} > c_s (c_Delta / (c* delta_low) + 1) / 2 and "
+             "k2^{i,*} > c_Delta c_s k_mbar^i / (2 c* delta_low)",
+        k1_star=tuple(_floats(k1_star)), k2_star=tuple(_floats(k2_star)),
+        k1=Condition(k1_ok, float(k1_required), float(g.k1.min())),
+        k2=tuple(Condition(ok, float(r), float(a)) for ok, r, a in zip(k2_ok, k2_required, g.k2)),
+        k1_star_bound=float(b.k1_star), k2_star_bound=tuple(_floats(b.k2_star)))
     l2 = cs / (c_star * dl)
     if k_tilde > 0:
         l1 = cD / k_tilde
         l12 = l1 * l2
-        O_s = min(c_star, k_tilde) > 0
-        sg = {"holds": bool(l12 * up < 1 and O_s), "l1": l1, "l2": l2, "k_tilde": k_tilde,
-              "k_tilde_1": float(k_tilde1), "k_tilde_2": k_tilde2, "l1_l2": l12,
-              "eq_k": {"holds": bool(l12 * up < 1), "required": 1.0, "actual": l12},
-              "eq_O_s": {"holds": bool(O_s), "sup_ratio": 2.0 / min(c_star, k_tilde)}}
+        O_s = 2.0 / min(c_star, k_tilde)
+        conds["small_gain"] = SmallGain(bool(l12 * up < 1), k_tilde, k_tilde1, k_tilde2, l1, l2, l12, O_s)
     else:
-        sg = {"holds": False, "l1": None, "l2": l2, "k_tilde": k_tilde, "k_tilde_1": k_tilde1,
-              "k_tilde_2": k_tilde2, "l1_l2": None,
-              "reason": f"k_tilde = {k_tilde:.6g} <= 0: the e_s' subsystem has no prescribed-time convergent gain"}
-    conds["small_gain"] = sg
+        conds["small_gain"] = SmallGain(
+            False, k_tilde, k_tilde1, k_tilde2, None, l2, None,
+            reason=f"k_tilde = {k_tilde:.6g} <= 0: the e_s' subsystem has no prescribed-time convergent gain")
     return const, conds
 
 
 def _all_hold(conds: dict) -> bool:
-    return all(conds[k]["holds"] for k in ("DC1", "DC2", "DC3", "DC4", "small_gain"))
+    return all(conds[k].holds for k in CONDITION_NAMES)
+
+
+def _conditions_dict(conds: dict) -> dict:
+    return {k: c.to_dict() for k, c in conds.items()}
 
 
 @dataclass(frozen=True)
@@ -314,8 +409,8 @@ class CorrectedVerification:
     reason: str
 
     def to_dict(self) -> dict:
-        return {"constants": self.constants, "conditions": self.conditions, "certified": self.certified,
-                "reason": self.reason}
+        return {"constants": self.constants, "conditions": _conditions_dict(self.conditions),
+                "certified": self.certified, "reason": self.reason}
 
 
 @dataclass(frozen=True)
@@ -340,7 +435,7 @@ class Verification:
         return self.certified if conditions == "corrected" else self.paper_certified
 
     def to_dict(self) -> dict:
-        return {"constants": self.constants, "conditions": self.conditions,
+        return {"constants": self.constants, "conditions": _conditions_dict(self.conditions),
                 "paper_certified": self.paper_certified, "corrected": self.corrected.to_dict(),
                 "certified": self.certified}
 
@@ -370,7 +465,7 @@ def verify_gains(pc: ProblemConstants, g: Gains) -> Verification:
         corr_constants["eps_low_proven"] = min(0.5, float(np.min(pc.k_m_low_proven)))
         holds_proven = _all_hold(_conditions(pc, g, "corrected", SOUND_SLACK, pc.k_m_bar_proven)[1])
     if not holds:
-        failing = [k for k in ("DC1", "DC2", "DC3", "DC4", "small_gain") if not corr[k]["holds"]]
+        failing = [k for k in CONDITION_NAMES if not corr[k].holds]
         reason = f"the corrected conditions fail: {', '.join(failing)}"
     elif not proven:
         reason = ("the corrected conditions hold with Property 3 bounds from a numeric search, which is not "
@@ -391,16 +486,17 @@ def verify(system: NetworkedSystem, gains: Gains | None = None) -> Verification:
 
 def _condition_rows(conditions: dict) -> list[str]:
     lines = [f"  {'condition':<11}{'holds':<7}{'required':>13}{'actual':>13}{'ratio':>11}  note"]
+    fmt = lambda x, spec: "-" if x is None else format(x, spec)
     for name, d in conditions.items():
-        req = "-" if d.get("required") is None else f"{d['required']:.4g}"
-        act = "-" if d.get("actual") is None else f"{d['actual']:.4g}"
-        if name == "small_gain" and d.get("l1_l2") is not None:
-            req, act = "1", f"{d['l1_l2']:.4g}"
-        ratio = "-" if d.get("ratio") is None else f"{d['ratio']:.3g}"
-        note = d.get("reason", "")
-        if "orders_of_magnitude_short" in d:
-            note = f"{d['orders_of_magnitude_short']:.1f} orders of magnitude short " + note
-        lines.append(f"  {name:<11}{'yes' if d['holds'] else 'NO':<7}{req:>13}{act:>13}{ratio:>11}  {note}")
+        req, act = fmt(d.required, ".4g"), fmt(d.actual, ".4g")
+        if isinstance(d, SmallGain) and d.l1_l2 is None:
+            req = "-"
+        note = d.reason
+        short = getattr(d, "orders_of_magnitude_short", None)
+        if short is not None:
+            note = f"{short:.1f} orders of magnitude short " + note
+        lines.append(f"  {name:<11}{'yes' if d.holds else 'NO':<7}{req:>13}{act:>13}{fmt(d.ratio, '.3g'):>11}  "
+                     f"{note}".rstrip())
     return lines
 
 

@@ -86,7 +86,7 @@ def test_gains_passing_the_printed_conditions_but_not_the_corrected_ones():
     v = verify_gains(pc, g)
     assert v.paper_certified is True
     assert v.certified is False and v.to_dict()["certified"] is False
-    failing = [k for k, d in v.corrected.conditions.items() if not d["holds"]]
+    failing = [k for k, d in v.corrected.conditions.items() if not d.holds]
     assert "DC4" in failing and "DC4" in v.corrected.reason
     # the same verdicts from the independent derivation
     scen = tomllib.loads(PATH3.read_text())
@@ -165,15 +165,15 @@ def test_tau_bounded_claim_fails_outside_the_window_and_simulation_agrees(tmp_pa
         d["initial"]["y"] = [[float(i % 3), float(i % 4)] for i in range(8)]
     system = build_system(load_scenario(variant(tmp_path, edit)))
     claim = tau_bounded_claim(system, system.gains, _late_phase(system, system.gains))
-    assert claim["verdict"] == "fails" and claim["holds"] is False
-    r = claim["rate"]
-    assert claim["exponent"] == pytest.approx(2 - 2.44 + 10 * r, rel=1e-12) and claim["exponent"] > 0.1
+    assert claim.verdict == "fails" and claim.holds is False
+    r = claim.rate
+    assert claim.exponent == pytest.approx(2 - 2.44 + 10 * r, rel=1e-12) and claim.exponent > 0.1
     res = simulate(system, SimulationSettings.from_scenario(system.scenario, t_end=2.0, progress=False))
     rem = 2.0 - res.t[res.pre_T]
     tau = np.abs(res.tau[res.pre_T]).max(axis=(1, 2))
     late = rem < 1e-3
     slope = np.polyfit(np.log(10 / rem[late]), np.log(tau[late]), 1)[0]
-    assert slope == pytest.approx(claim["exponent"], abs=0.02)
+    assert slope == pytest.approx(claim.exponent, abs=0.02)
     assert tau[late][-1] > 10 * tau[late][0]   # it really grows
 
 
@@ -181,14 +181,14 @@ def test_tau_bounded_holds_on_the_paper_scenario(paper_system):
     from dptco_sym.certify import _late_phase, tau_bounded_claim
 
     claim = tau_bounded_claim(paper_system, paper_system.gains, _late_phase(paper_system, paper_system.gains))
-    assert claim["verdict"] == "holds" and claim["exponent"] == pytest.approx(2 - 2.44, abs=1e-6)
+    assert claim.verdict == "holds" and claim.exponent == pytest.approx(2 - 2.44, abs=1e-6)
 
 
 def test_certify_rows_point_the_right_way(paper_system):
     from dptco_sym.certify import _claims_U, _claims_W
 
     pc = problem_constants(paper_system)
-    rows = {c["name"]: c for c in _claims_U(paper_system, pc) + _claims_W(pc)}
+    rows = {c.name: c.to_dict() for c in _claims_U(paper_system, pc) + _claims_W(pc)}
     uv = rows["U_equals_V"]
     assert uv["label"] == "eq:V" and uv["holds"] is False
     assert uv["printed"] == 1.0 and uv["corrected"] == 0.5   # V2 needs weight 1/2 for U = V1 + V2/2

@@ -26,7 +26,7 @@ def designed_path3():
     pc = problem_constants(system)
     gains = design_gains(pc).gains
     v = verify_gains(pc, gains)
-    assert all(v.corrected.conditions[k]["holds"] for k in ("DC1", "DC2", "DC3", "DC4", "small_gain"))
+    assert all(c.holds for c in v.corrected.conditions.values())
     lf = LyapunovFunctions(ClosedLoop(system, gains), lyapunov_constants(v, gains, system))
     return system, gains, lf
 
@@ -151,7 +151,7 @@ def test_slacks_along_the_paper_trajectory(paper_system):
 def test_frontier_brackets_convergence():
     system = build_system(load_scenario(PATH3))
     fr = frontier(system, iterations=4)
-    lo, hi = fr["bracket"]
+    lo, hi = fr.bracket
     assert 0 < lo < hi <= 1.0 and hi / lo < 1.2
     settings = SimulationSettings.from_scenario(system.scenario, t_end=2.0, segments=20, points_per_segment=5,
                                                 rtol=1e-8, atol=1e-10, max_num_steps=50000)
@@ -226,7 +226,7 @@ def test_frontier_along_a_chosen_direction():
     system = build_system(load_scenario(PATH3))
     common = frontier(system, iterations=3)
     only_k2 = frontier(system, which=("k2",), iterations=3)
-    assert only_k2["gains_scaled"] == ["k2"]
-    assert only_k2["scale"] is not None and only_k2["scale"] < common["scale"]
+    assert only_k2.gains_scaled == ("k2",)
+    assert only_k2.scale is not None and only_k2.scale < common.scale
     res = run_cli("certify", PATH3, "--frontier-gains", "k2,bogus")
     assert res.returncode == 2 and "--frontier-gains" in res.stderr
