@@ -40,7 +40,7 @@ OBJECTIVES = ("k2", "k1", "sigma", "c")
 class DesignSettings:
     """Settings of :func:`design_gains`."""
 
-    margin: float = 0.01      #: relative margin on every strict inequality (CONTRACT.md)
+    margin: float = 0.01      #: relative margin on every strict inequality
     objective: str = "k2"     #: one of OBJECTIVES
     iota: float | None = None  #: fix iota instead of optimising it (must exceed 2)
     k2_cap: float | None = None  #: upper bound on max_i k2^i (required for objective "c")
@@ -82,40 +82,35 @@ def closed_form_c_star(pc: ProblemConstants, iota: float, conditions: str = "pap
     return beta / (2 * alpha)
 
 
-def design_gains(pc: ProblemConstants, settings: DesignSettings = DesignSettings()) -> DesignResult:
-    """Solve the design NLP; a solver failure raises ComputationError with Ipopt's status."""
-    if settings.objective not in OBJECTIVES:
-        raise ValueError(f"objective must be one of {OBJECTIVES}, got {settings.objective!r}")
-    if settings.objective == "c" and settings.k2_cap is None:
-        raise ValueError("objective 'c' needs k2_cap: the infimum of c is approached only as the gains grow without bound")
-    m = settings.margin
-    N = len(pc.k_m_bar)
-    bt = pc.b_tilde
-    cond = settings.conditions
-    k_m_bar = pc.k_m_bar_for(cond)
-    kmb = ca.DM(k_m_bar)
+@dataclass(frozen=True)
+class _NLP:
+    """The design NLP in log variables, with bounds and a start."""
 
-    u_cs = ca.MX.sym("log_c_star")
-    u_io = ca.MX.sym("log_iota")
-    u_k1s = ca.MX.sym("log_k1_star", N)
-    u_k2s = ca.MX.sym("log_k2_star", N)
-    u_sg = ca.MX.sym("log_sigma", N)
+    problem: dict
+    lbx: list
+    ubx: list
+    x0: list
+
+
+def _design_nlp(pc: ProblemConstants, settings: DesignSettings) -> _NLP:
+    """Variables log c*, [log iota], log k1^{i,*}, log k2^{i,*}, log sigma^i and an epigraph t; every
+    DC3/DC4 bound as ``log((1 + m) bound) - log(gain) <= 0``."""
+    m, N, bt, cond = settings.margin, len(pc.k_m_bar), pc.b_tilde, settings.conditions
+    kmb = ca.DM(pc.k_m_bar_for(cond))
+    fix_iota = settings.iota is not None
+    u_cs, u_io = ca.MX.sym("log_c_star"), ca.MX.sym("log_iota")
+    u_k1s, u_k2s, u_sg = ca.MX.sym("log_k1_star", N), ca.MX.sym("log_k2_star", N), ca.MX.sym("log_sigma", N)
     t = ca.MX.sym("t")
     c_star = ca.exp(u_cs)
-    iota = ca.exp(u_io) if settings.iota is None else settings.iota
+    iota = settings.iota if fix_iota else ca.exp(u_io)
     c = pc.c_of(c_star, iota, cond)
     bnd = DCBounds.of(pc, c, c_star, kmb)
-    cD, cs, Q = bnd.c_Delta, bnd.c_s, bnd.Q
     # the starred gains are the variables: k1 and k2 follow from (eq:k-1) without cancellation
     k1 = ca.exp(u_k1s) + bt * iota + 1
     k2 = ca.exp(u_k2s) + k1**2 * kmb**2 / 2 + 0.5
     one = ca.DM.ones(N)
-    g_list = [
-        ca.log((1 + m) * bt) * one - u_sg,
-        ca.log((1 + m) * Q) * one - u_sg,
-        ca.log((1 + m) * bnd.k1_star) * one - u_k1s,
-        ca.log((1 + m) * bnd.k2_star) - u_k2s,
-    ]
+    g_list = [ca.log((1 + m) * bt) * one - u_sg, ca.log((1 + m) * bnd.Q) * one - u_sg,
+              ca.log((1 + m) * bnd.k1_star) * one - u_k1s, ca.log((1 + m) * bnd.k2_star) - u_k2s]
     reg = 1e-8 * (ca.sum1(u_k1s) + ca.sum1(u_k2s) + ca.sum1(u_sg) + u_cs)
     obj_var = {"k2": ca.log(k2), "k1": ca.log(k1), "sigma": u_sg}
     if settings.objective in obj_var:
@@ -124,58 +119,67 @@ def design_gains(pc: ProblemConstants, settings: DesignSettings = DesignSettings
     else:
         g_list.append(ca.log(k2) - math.log(settings.k2_cap) * one)
         f = ca.log(c) + reg
-    x_parts = [u_cs] + ([u_io] if settings.iota is None else []) + [u_k1s, u_k2s, u_sg, t]
-    x = ca.vertcat(*x_parts)
-    g = ca.vertcat(*g_list)
+    x = ca.vertcat(*([u_cs] + ([] if fix_iota else [u_io]) + [u_k1s, u_k2s, u_sg, t]))
     big = 200.0
-    io_lo = math.log(2 * (1 + m))
-    lbx = [-big] + ([io_lo] if settings.iota is None else []) + [-big] * (3 * N) + [-big]
-    ubx = [big] + ([math.log(50.0)] if settings.iota is None else []) + [big] * (3 * N) + [big]
+    lbx = [-big] + ([] if fix_iota else [math.log(2 * (1 + m))]) + [-big] * (3 * N) + [-big]
+    ubx = [big] + ([] if fix_iota else [math.log(50.0)]) + [big] * (3 * N) + [big]
     # start: closed-form c*, iota at its bound, gains a little above their bounds
-    iota0 = settings.iota if settings.iota is not None else 2 * (1 + m) * 1.001
+    iota0 = settings.iota if fix_iota else 2 * (1 + m) * 1.001
     cs0 = closed_form_c_star(pc, iota0, cond)
     start = gains_at_bounds(pc, cs0, iota0, 1.01 * (1 + m), cond)
     b1, b2, bs = _starred_bounds(pc, cs0, iota0, cond)   # starred values directly: no k2 - k1^2 ... cancellation
     f0 = 1.01 * (1 + m)
-    x0 = [math.log(cs0)] + ([math.log(iota0)] if settings.iota is None else []) \
+    x0 = [math.log(cs0)] + ([] if fix_iota else [math.log(iota0)]) \
         + [math.log(f0 * b1)] * N + list(np.log(f0 * b2)) + [math.log(f0 * bs)] * N
     x0.append(float(np.log({"k2": start.k2, "k1": start.k1, "sigma": start.sigma}.get(
         settings.objective, start.k2).max())))
-    solver = ca.nlpsol("dptco_design", "ipopt", {"x": x, "f": f, "g": g},
+    return _NLP({"x": x, "f": f, "g": ca.vertcat(*g_list)}, lbx, ubx, x0)
+
+
+def _gains_from_solution(pc: ProblemConstants, settings: DesignSettings, xs: np.ndarray) -> tuple[Gains, float]:
+    """Gains from the NLP's solution, polished: Ipopt meets bounds to its tolerance only, so any gain
+    below its margin bound is lifted onto it, and k2 is rounded up so it carries k2* exactly."""
+    m, N, cond = settings.margin, len(pc.k_m_bar), settings.conditions
+    c_star = math.exp(xs[0])
+    iota = settings.iota if settings.iota is not None else max(math.exp(xs[1]), 2 * (1 + m))
+    pos = 1 if settings.iota is not None else 2
+    k1s, k2s, sg = (np.exp(xs[pos + j * N:pos + (j + 1) * N]) for j in range(3))
+    b1, b2, bs = _starred_bounds(pc, c_star, iota, cond)
+    k1 = np.maximum(k1s, (1 + m) * b1) + pc.b_tilde * iota + 1
+    k2 = _k2_rounded_up(k1, np.maximum(k2s, (1 + m) * b2), pc.k_m_bar_for(cond))
+    return Gains(pc.c_of(c_star, iota, cond), iota, k1, k2, np.maximum(sg, (1 + m) * bs)), c_star
+
+
+def design_gains(pc: ProblemConstants, settings: DesignSettings = DesignSettings()) -> DesignResult:
+    """Solve the design NLP; a solver failure raises ComputationError with Ipopt's status."""
+    if settings.objective not in OBJECTIVES:
+        raise ValueError(f"objective must be one of {OBJECTIVES}, got {settings.objective!r}")
+    if settings.objective == "c" and settings.k2_cap is None:
+        raise ValueError("objective 'c' needs k2_cap: the infimum of c is approached only as the gains grow without bound")
+    nlp = _design_nlp(pc, settings)
+    solver = ca.nlpsol("dptco_design", "ipopt", nlp.problem,
                        {"ipopt.print_level": 0, "ipopt.sb": "yes", "print_time": False,
                         "ipopt.tol": settings.tol, "ipopt.acceptable_tol": 1e-9,
                         "ipopt.max_iter": settings.max_iter})
     t_start = time.perf_counter()
-    sol = solver(x0=x0, lbx=lbx, ubx=ubx, lbg=-np.inf, ubg=0.0)
+    sol = solver(x0=nlp.x0, lbx=nlp.lbx, ubx=nlp.ubx, lbg=-np.inf, ubg=0.0)
     wall = time.perf_counter() - t_start
     stats = solver.stats()
-    xs = np.asarray(sol["x"]).ravel()
-    c_star_v = math.exp(xs[0])
-    iota_v = max(math.exp(xs[1]), 2 * (1 + m)) if settings.iota is None else settings.iota
-    pos = 1 if settings.iota is not None else 2
-    k1s_v = np.exp(xs[pos:pos + N])
-    k2s_v = np.exp(xs[pos + N:pos + 2 * N])
-    sg_v = np.exp(xs[pos + 2 * N:pos + 3 * N])
-    # polish: Ipopt meets bounds to its tolerance only; lift any gain below its margin bound
-    b1, b2, bs = _starred_bounds(pc, c_star_v, iota_v, cond)
-    k1s_v = np.maximum(k1s_v, (1 + m) * b1)
-    k1_v = k1s_v + bt * iota_v + 1
-    k2_v = _k2_rounded_up(k1_v, np.maximum(k2s_v, (1 + m) * b2), k_m_bar)
-    sg_v = np.maximum(sg_v, (1 + m) * bs)
-    gains = Gains(pc.c_of(c_star_v, iota_v, cond), iota_v, k1_v, k2_v, sg_v)
+    gains, c_star = _gains_from_solution(pc, settings, np.asarray(sol["x"]).ravel())
     report = {"status": stats["return_status"], "success": bool(stats["success"]),
               "iterations": int(stats.get("iter_count", -1)), "objective": settings.objective,
-              "objective_value": float(sol["f"]), "margin": m, "wall_s": wall, "conditions": cond,
-              "max_constraint_violation": float(np.max(np.asarray(sol["g"]))),
+              "objective_value": float(sol["f"]), "margin": settings.margin, "wall_s": wall,
+              "conditions": settings.conditions, "max_constraint_violation": float(np.max(np.asarray(sol["g"]))),
               "solver": "ipopt (CasADi nlpsol)"}
     v = verify_gains(pc, gains)
-    result = DesignResult(gains, c_star_v, v, report)
+    result = DesignResult(gains, c_star, v, report)
     if not stats["success"]:
         raise ComputationError(f"Ipopt did not converge: {stats['return_status']} "
                                f"after {report['iterations']} iterations", partial=result)
-    if not _design_conditions_hold(v, cond):
-        raise ComputationError(f"Ipopt converged but the designed gains fail the re-check of the {cond} "
-                               "DC1-DC4 (numerical trouble; try a larger --margin)", partial=result)
+    if not _design_conditions_hold(v, settings.conditions):
+        raise ComputationError(f"Ipopt converged but the designed gains fail the re-check of the "
+                               f"{settings.conditions} DC1-DC4 (numerical trouble; try a larger --margin)",
+                               partial=result)
     return result
 
 
