@@ -230,6 +230,56 @@ class FalsifierResult:
     ipopt_statuses: tuple
 
 
+class _ReachableStates:
+    """Bounded states inside the reachable set (sum_i e~_v^i = 0, m = 0) as a decision vector
+    z = [e_varpi, e_v (first N-1 agents), e_s1, e_s2, theta_tilde, ell, q] with its box."""
+
+    def __init__(self, lf: "LyapunovFunctions", radius: float, theta_radius: float, ell_range):
+        cl = lf.cl
+        lay = cl.layout
+        self.N, self.n, self.p = lay.N, lay.n, lay.p
+        self.theta = cl.system.theta.ravel()
+        N, n, p = self.N, self.n, self.p
+        self.Nn = Nn = N * n
+        self.n_err = Nn + (N - 1) * n + 2 * Nn + N * p
+        self.nz = self.n_err + 1 + Nn
+        lo_ell = float(np.log(cl.system.schedule.b)) if ell_range is None else ell_range[0]
+        hi_ell = lo_ell + 30.0 if ell_range is None else ell_range[1]
+        box_q = cl.system.model.coordinate_box() or [(-np.pi, np.pi)] * n
+        err = self.n_err - N * p
+        self.lb = np.concatenate([-radius * np.ones(err), -theta_radius * np.ones(N * p), [lo_ell],
+                                  np.tile([b[0] for b in box_q], N)])
+        self.ub = np.concatenate([radius * np.ones(err), theta_radius * np.ones(N * p), [hi_ell],
+                                  np.tile([b[1] for b in box_q], N)])
+
+    def unpack(self, z):
+        Nn, n, N, p = self.Nn, self.n, self.N, self.p
+        k = Nn + (N - 1) * n
+        e1, e2 = z[k:k + Nn], z[k + Nn:k + 2 * Nn]
+        tt = z[k + 2 * Nn:k + 2 * Nn + N * p]
+        return z[:Nn], z[Nn:k], e1, e2, tt, z[k + 2 * Nn + N * p], z[k + 2 * Nn + N * p + 1:]
+
+    def to_state(self, z, lib):
+        """(scaled state X, positions q, squared norm of the error part)."""
+        ev, eV_head, e1, e2, tt, ell, q = self.unpack(z)
+        n = self.n
+        tail = -sum(eV_head[i * n:(i + 1) * n] for i in range(self.N - 1))
+        eV = lib.vertcat(eV_head, tail) if lib is ca else np.concatenate([eV_head, tail])
+        zeros = lib.DM.zeros(n) if lib is ca else np.zeros(n)
+        cat = lib.vertcat if lib is ca else (lambda *a: np.concatenate([np.atleast_1d(x) for x in a]))
+        X = cat(ev, eV, e1, e2, self.theta - tt, ell, zeros)
+        err2 = (lib.sumsqr if lib is ca else (lambda v: float(np.dot(v, v))))(cat(ev, eV, e1, e2, tt))
+        return X, q, err2
+
+    def witness(self, z, sl) -> dict:
+        X, _, _ = self.to_state(z, np)
+        ev, _, e1, e2, tt, ell, qv = self.unpack(z)
+        return {"e_r": [float(x) for x in np.concatenate([ev, X[sl["e_v"]]])],
+                "e_s": [float(x) for x in np.concatenate([e1, e2])],
+                "theta_tilde": [float(x) for x in tt], "q": [float(x) for x in qv],
+                "ell": float(ell), "mu": float(np.exp(ell)) if ell < 700 else None}
+
+
 def falsify(lf: LyapunovFunctions, claim: str, *, radius: float = 10.0, theta_radius: float = 10.0,
             ell_range: tuple[float, float] | None = None, samples: int = 4000, starts: int = 8,
             seed: int = 0, derivative: str | None = None, rhs: str | None = None) -> FalsifierResult:
@@ -240,87 +290,36 @@ def falsify(lf: LyapunovFunctions, claim: str, *, radius: float = 10.0, theta_ra
     :attr:`LyapunovFunctions.functions` (e.g. ``dW_half``)."""
     d_name = derivative or {"dot_U": "dU", "dot_W": "dW"}[claim]
     r_name = rhs or {"dot_U": "rhs_U", "dot_W": "rhs_W"}[claim]
-    cl, sl = lf.cl, lf.sl
-    lay = cl.layout
-    N, n, p = lay.N, lay.n, lay.p
+    rs = _ReachableStates(lf, radius, theta_radius, ell_range)
     rng = np.random.default_rng(seed)
-    sch = cl.system.schedule
-    lo_ell = float(np.log(sch.b)) if ell_range is None else ell_range[0]
-    hi_ell = lo_ell + 30.0 if ell_range is None else ell_range[1]
-    box_q = cl.system.model.coordinate_box() or [(-np.pi, np.pi)] * n
-    theta = cl.system.theta.ravel()
-    # decision vector z = [e_varpi, e_v (first N-1 agents), e_s1, e_s2, theta_tilde, ell, q]
-    Nn = N * n
-    nz = Nn + (N - 1) * n + 2 * Nn + N * p + 1 + Nn
-
-    def unpack(z):
-        ev = z[:Nn]
-        eV_head = z[Nn:Nn + (N - 1) * n]
-        k = Nn + (N - 1) * n
-        e1, e2 = z[k:k + Nn], z[k + Nn:k + 2 * Nn]
-        tt = z[k + 2 * Nn:k + 2 * Nn + N * p]
-        ell = z[k + 2 * Nn + N * p]
-        q = z[k + 2 * Nn + N * p + 1:]
-        return ev, eV_head, e1, e2, tt, ell, q
-
-    def to_state(z, lib):
-        ev, eV_head, e1, e2, tt, ell, q = unpack(z)
-        tail = -sum(eV_head[i * n:(i + 1) * n] for i in range(N - 1))
-        eV = lib.vertcat(eV_head, tail) if lib is ca else np.concatenate([eV_head, tail])
-        th_hat = theta - tt
-        zeros = lib.DM.zeros(n) if lib is ca else np.zeros(n)
-        cat = lib.vertcat if lib is ca else (lambda *a: np.concatenate([np.atleast_1d(x) for x in a]))
-        X = cat(ev, eV, e1, e2, th_hat, ell, zeros)
-        err2 = (lib.sumsqr if lib is ca else (lambda v: float(np.dot(v, v))))(cat(ev, eV, e1, e2, tt))
-        return X, q, err2
-
-    z = ca.SX.sym("z", nz)
-    Xz, qz, err2 = to_state(z, ca)
-    out = lf.functions(Xz, qz)
-    names = lf.functions.name_out()
-    d_expr, r_expr = out[names.index(d_name)], out[names.index(r_name)]
-    viol = d_expr - r_expr
+    z = ca.SX.sym("z", rs.nz)
+    Xz, qz, err2 = rs.to_state(z, ca)
+    out = dict(zip(lf.functions.name_out(), lf.functions(Xz, qz)))
+    viol = out[d_name] - out[r_name]
     rel = viol / (1 + err2)
     f_rel = ca.Function("rel", [z], [rel, viol])
-    lb = np.concatenate([-radius * np.ones(Nn + (N - 1) * n + 2 * Nn), -theta_radius * np.ones(N * p), [lo_ell],
-                         np.tile([b[0] for b in box_q], N)])
-    ub = np.concatenate([radius * np.ones(Nn + (N - 1) * n + 2 * Nn), theta_radius * np.ones(N * p), [hi_ell],
-                         np.tile([b[1] for b in box_q], N)])
     # random sampling (directions with random magnitudes inside the box)
-    Z = rng.uniform(lb, ub, size=(samples, nz))
-    scale = 10 ** rng.uniform(-3, 0, size=(samples, 1))
-    err_cols = slice(0, Nn + (N - 1) * n + 2 * Nn + N * p)
-    Z[:, err_cols] *= scale
-    fm = f_rel.map(samples)
-    rel_s, viol_s = (np.asarray(a).ravel() for a in fm(Z.T))
+    Z = rng.uniform(rs.lb, rs.ub, size=(samples, rs.nz))
+    Z[:, :rs.n_err] *= 10 ** rng.uniform(-3, 0, size=(samples, 1))
+    rel_s, viol_s = (np.asarray(a).ravel() for a in f_rel.map(samples)(Z.T))
     best_idx = list(np.argsort(-rel_s)[: max(1, starts // 2)])
-    x0s = [Z[i] for i in best_idx] + [rng.uniform(lb, ub) for _ in range(starts - len(best_idx))]
+    x0s = [Z[i] for i in best_idx] + [rng.uniform(rs.lb, rs.ub) for _ in range(starts - len(best_idx))]
     solver = ca.nlpsol("falsify", "ipopt", {"x": z, "f": -rel},
                        {"ipopt.print_level": 0, "ipopt.sb": "yes", "print_time": False, "ipopt.max_iter": 300,
                         "ipopt.tol": 1e-10})
     statuses = []
-    cand_z, cand_rel, cand_viol = [Z[int(np.argmax(rel_s))]], [float(rel_s.max())], [float(viol_s[np.argmax(rel_s)])]
+    i0 = int(np.argmax(rel_s))
+    cands = [(float(rel_s[i0]), float(viol_s[i0]), Z[i0])]
     for x0 in x0s:
         try:
-            sol = solver(x0=x0, lbx=lb, ubx=ub)
+            sol = solver(x0=x0, lbx=rs.lb, ubx=rs.ub)
             statuses.append(solver.stats()["return_status"])
-            zs = np.clip(np.asarray(sol["x"]).ravel(), lb, ub)
+            zs = np.clip(np.asarray(sol["x"]).ravel(), rs.lb, rs.ub)
             r, v = (float(a) for a in f_rel(zs))
-            cand_z.append(zs)
-            cand_rel.append(r)
-            cand_viol.append(v)
+            cands.append((r, v, zs))
         except RuntimeError as exc:  # a failed start is recorded, the search goes on
             statuses.append(f"error: {str(exc).splitlines()[-1][:80]}")
-    k = int(np.argmax(cand_rel))
-    worst_rel, worst_viol, zw = cand_rel[k], cand_viol[k], cand_z[k]
-    holds = worst_viol <= 1e-9 * (1 + float(np.max(np.abs(cand_viol))))
-    witness = None
-    if not holds:
-        X, q, _ = to_state(zw, np)
-        ev, eV_head, e1, e2, tt, ell, qv = unpack(zw)
-        eV = X[sl["e_v"]]
-        witness = {"e_r": [float(x) for x in np.concatenate([ev, eV])],
-                   "e_s": [float(x) for x in np.concatenate([e1, e2])],
-                   "theta_tilde": [float(x) for x in tt], "q": [float(x) for x in qv],
-                   "ell": float(ell), "mu": float(np.exp(ell)) if ell < 700 else None}
+    worst_rel, worst_viol, zw = max(cands, key=lambda c: c[0])
+    holds = worst_viol <= 1e-9 * (1 + max(abs(c[1]) for c in cands))
+    witness = None if holds else rs.witness(zw, lf.sl)
     return FalsifierResult(claim, worst_viol, worst_rel, bool(holds), witness, samples, starts, tuple(statuses))
