@@ -12,6 +12,7 @@ import sys
 import sympy as sp
 
 from dptco_sym.model import two_link
+from dptco_sym.model_bounds import mass_bounds, rho_bound
 
 
 def main() -> int:
@@ -45,11 +46,11 @@ def main() -> int:
     print("Property 2 checks:", checks)
     ok &= all(checks.values())
 
-    bounds = m.mass_bounds([(1.0, 2.0), (0.05, 0.2), (0.2, 0.5)])
+    bounds = mass_bounds(m, [(1.0, 2.0), (0.05, 0.2), (0.2, 0.5)])
     print(f"k_mbar = {bounds.k_m_bar:.4f} at {bounds.argmax}")
     print(f"k_mlow = {bounds.k_m_low:.5f} at {bounds.argmin}")
     ok &= round(bounds.k_m_bar, 4) == 2.6300 and round(bounds.k_m_low, 5) == 0.07889
-    rho = m.rho_bound()
+    rho = rho_bound(m)
     print(f"rho (Property 2, spectral norm) = {rho.rho:.4f} (degree-1 part {rho.linear_part:.4f}, "
           f"degree-2 part {rho.quadratic_part:.4f}); the paper prints 4.24")
     print("ALL CHECKS PASS" if ok else "SOME CHECK FAILED")

@@ -28,6 +28,7 @@ def _print_json(doc) -> None:
 
 # ------------------------------------------------------------------ verbs
 def cmd_regressor(args) -> int:
+    from .export import render
     from .model import build_model
     from .scenario import load_scenario
 
@@ -36,16 +37,7 @@ def cmd_regressor(args) -> int:
         model, _ = build_model(sc.model)
     except ModelError as exc:
         raise ScenarioError(sc.path, "model", f"a model satisfying Properties 1-2 ({exc})") from None
-    if args.format == "json":
-        sys.stdout.write(model.export_json() + "\n")
-    elif args.format == "latex":
-        sys.stdout.write(model.export_latex())
-    elif args.format == "c":
-        sys.stdout.write(model.export_c())
-    elif args.format == "python":
-        sys.stdout.write(model.export_python())
-    elif args.format == "casadi":
-        sys.stdout.write(model.export_casadi().serialize() + "\n")
+    sys.stdout.write(render(model, args.format))
     return 0
 
 

@@ -36,6 +36,7 @@ from functools import cached_property
 import casadi as ca
 import numpy as np
 
+from .export import casadi_functions
 from .system import Gains, NetworkedSystem
 
 
@@ -88,7 +89,7 @@ class ClosedLoop:
         self.system = system
         self.gains = gains or system.gains
         self.layout = Layout(system.N, system.n, system.p)
-        fns = system.model.casadi_functions()
+        fns = casadi_functions(system.model)
         self._M, self._C, self._Omega = fns["M"], fns["C"], fns["Omega"]
         self.z_star = system.z_star
         self.offsets = system.objective.offsets

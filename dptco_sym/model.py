@@ -6,9 +6,10 @@ A model is built from its inertia matrix ``M(q)`` with parameters ``theta``:
 * Property 1: ``Mdot - 2C`` skew-symmetric, checked symbolically;
 * Property 2: the regressor ``Omega(q, qdot, x1, x2)`` with
   ``M x1 + C x2 = Omega theta`` (the Jacobian of the left side in theta),
-  ``Omega(q, 0, 0, 0) = 0`` and the constant ``rho`` of
-  ``||Omega|| <= rho (||w|| + ||w||^2)``, ``w = [qdot; x1; x2]``;
-* Property 3: ``k_mlow I <= M(q) <= k_mbar I`` over a parameter box and all q.
+  ``Omega(q, 0, 0, 0) = 0``;
+* Property 3: ``k_mlow I <= M(q) <= k_mbar I`` over a parameter box and all q, and the
+  constant ``rho``, are bounded in :mod:`dptco_sym.model_bounds`; the exports (json, latex,
+  c, python, casadi) live in :mod:`dptco_sym.export`.
 
 Built-ins: the paper's ``two_link`` arm and the planar n-link arm
 (:func:`planar_arm`), whose standard inertial parameters are regrouped into base
@@ -16,17 +17,14 @@ parameters so that the regressor is linear in them.
 """
 from __future__ import annotations
 
-import itertools
-import json
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from functools import cached_property
 
-import casadi as ca
 import numpy as np
 import sympy as sp
 
 from .errors import ModelError
-from .expr import ExpressionError, matrix_to_casadi, parse_expression, symbols_vector
+from .expr import ExpressionError, parse_expression, symbols_vector
 
 _RNG_SEED = 20240521
 
@@ -48,26 +46,6 @@ def _is_zero(expr: sp.Expr, symbols: list[sp.Symbol], rng: np.random.Generator) 
         if abs(complex(f(*vals))) > 1e-9:
             return False
     return True
-
-
-@dataclass(frozen=True)
-class MassBounds:
-    """Property 3 constants and the states that attain them."""
-
-    k_m_low: float
-    k_m_bar: float
-    argmin: dict = field(default_factory=dict)
-    argmax: dict = field(default_factory=dict)
-
-
-@dataclass(frozen=True)
-class RhoBound:
-    """Property 2 constant rho = max(a, b), with a and b the sups of the degree-1 and
-    degree-2 parts of ||Omega|| (spectral norm) over unit w."""
-
-    rho: float
-    linear_part: float
-    quadratic_part: float
 
 
 class ELModel:
@@ -229,242 +207,6 @@ class ELModel:
         if not all(periodic):
             return None
         return [(-np.pi, np.pi)] * self.n
-
-    @cached_property
-    def _M_numeric(self):
-        return sp.lambdify([self.q, self.theta], self.M, "numpy")
-
-    def mass_matrix_numeric(self, q, theta) -> np.ndarray:
-        return np.asarray(self._M_numeric(list(q), list(theta)), dtype=float)
-
-    def mass_bounds(self, theta_box) -> MassBounds:
-        """Property 3 over a parameter box and the coordinate box.
-
-        M is affine in theta, so lambda_max(M) is convex and lambda_min(M) concave in
-        theta: their extremes over the box lie at its vertices (exact). Over q a dense
-        grid plus random samples is refined by bounded local search (L-BFGS-B).
-        """
-        from scipy.optimize import minimize  # local refinement only
-
-        box_q = self.coordinate_box()
-        if box_q is None:
-            raise ModelError(
-                f"model {self.name}: M depends on a coordinate other than periodically and no "
-                "model.q_bounds were given; Property 3 (k_mlow I <= M <= k_mbar I) needs a box")
-        dep = [k for k, qk in enumerate(self.q) if qk in self.M.free_symbols]
-        vertices = list(itertools.product(*[(lo, hi) if lo != hi else (lo,) for lo, hi in theta_box]))
-        d = len(dep)
-        rng = np.random.default_rng(_RNG_SEED)
-        budget = max(2000, int(2e6 / max(1, len(vertices))))
-        per_axis = (max(9, int(budget ** (1.0 / max(d, 1)))) | 1) if d else 1  # odd: contains 0
-        if d:
-            axes = [np.linspace(box_q[k][0], box_q[k][1], per_axis) for k in dep]
-            grid = np.stack(np.meshgrid(*axes, indexing="ij"), -1).reshape(-1, d)
-            rand = rng.uniform([box_q[k][0] for k in dep], [box_q[k][1] for k in dep], size=(2000, d))
-            pts = np.vstack([grid, rand])
-        else:
-            pts = np.zeros((1, 0))
-        Mfun = sp.lambdify([[self.q[k] for k in dep], self.theta], list(self.M), "numpy")
-
-        def eig_at(qs: np.ndarray, th) -> np.ndarray:
-            cols = [qs[:, j] for j in range(d)]
-            raw = Mfun(cols, list(th))
-            mats = np.empty((qs.shape[0], self.n, self.n))
-            for i in range(self.n):
-                for j in range(self.n):
-                    mats[:, i, j] = np.broadcast_to(np.asarray(raw[i * self.n + j], dtype=float),
-                                                    qs.shape[0])
-            return np.linalg.eigvalsh(mats)
-
-        best_lo, best_hi = (np.inf, None), (-np.inf, None)
-        for th in vertices:
-            ev = eig_at(pts, th)
-            lo_vals, hi_vals = ev[:, 0], ev[:, -1]
-            for sign, vals, which in ((1.0, lo_vals, "lo"), (-1.0, hi_vals, "hi")):
-                order = np.argsort(sign * vals)[:3]
-                for idx in order:
-                    x0 = pts[idx]
-                    if d:
-                        res = minimize(lambda x: sign * eig_at(x[None, :], th)[0, 0 if which == "lo" else -1],
-                                       x0, method="L-BFGS-B", bounds=[box_q[k] for k in dep])
-                        val, xq = sign * float(res.fun), res.x
-                        if sign * val > sign * vals[idx]:
-                            val, xq = float(vals[idx]), x0
-                    else:
-                        val, xq = float(vals[idx]), x0
-                    if which == "lo" and val < best_lo[0]:
-                        best_lo = (val, (xq, th))
-                    if which == "hi" and val > best_hi[0]:
-                        best_hi = (val, (xq, th))
-        if best_lo[0] <= 0:
-            raise ModelError(f"model {self.name}: M is not positive definite over the box "
-                             f"(lambda_min = {best_lo[0]:.4g}); Property 3 fails")
-
-        def where(arg):
-            xq, th = arg
-            return {"q": {self.q[k].name: float(xq[j]) for j, k in enumerate(dep)},
-                    "theta": [float(t) for t in th]}
-
-        return MassBounds(float(best_lo[0]), float(best_hi[0]), where(best_lo[1]), where(best_hi[1]))
-
-    # --------------------------------------------------- Property 2 rho
-    def regressor_parts(self) -> tuple[sp.Matrix, sp.Matrix]:
-        """Split Omega into its degree-1 and degree-2 parts in w = [qdot; x1; x2]."""
-        s = sp.Symbol("_scale")
-        w = self.qdot + self.x1 + self.x2
-        scaled = self.Omega.subs({x: s * x for x in w}, simultaneous=True).applyfunc(sp.expand)
-        parts = []
-        for deg in (1, 2):
-            parts.append(scaled.applyfunc(lambda e: e.coeff(s, deg)))
-        rest = (scaled - parts[0] * s - parts[1] * s**2).applyfunc(sp.expand)
-        if any(e != 0 for e in rest):
-            raise ModelError(f"model {self.name}: Omega is not of degree 1 and 2 in w = [qdot, x1, x2]; "
-                             "the bound of Property 2 does not apply")
-        return parts[0], parts[1]
-
-    def rho_bound(self, samples: int = 20000) -> RhoBound:
-        """rho of Property 2 (spectral norm): max of the sups of the two homogeneous parts
-        over unit w; exact characterisation, evaluated by sampling and local refinement."""
-        from scipy.optimize import minimize
-
-        box_q = self.coordinate_box()
-        if box_q is None:
-            raise ModelError(f"model {self.name}: rho needs a coordinate box (model.q_bounds)")
-        lin, quad = self.regressor_parts()
-        w = self.qdot + self.x1 + self.x2
-        rng = np.random.default_rng(_RNG_SEED)
-        out = []
-        for part in (lin, quad):
-            f = sp.lambdify([self.q, w], part, "numpy")
-
-            def norm_at(qv, wv, f=f):
-                wv = wv / np.linalg.norm(wv)
-                return float(np.linalg.norm(np.asarray(f(list(qv), list(wv)), dtype=float), 2))
-
-            lo = np.array([b[0] for b in box_q])
-            hi = np.array([b[1] for b in box_q])
-            qs = rng.uniform(lo, hi, size=(samples, self.n))
-            ws = rng.normal(size=(samples, len(w)))
-            vals = np.array([norm_at(qs[k], ws[k]) for k in range(samples)])
-            best = float(vals.max())
-            for idx in np.argsort(-vals)[:5]:
-                x0 = np.concatenate([qs[idx], ws[idx]])
-                res = minimize(lambda x: -norm_at(np.clip(x[: self.n], lo, hi), x[self.n:]), x0,
-                               method="Nelder-Mead", options={"maxiter": 4000, "xatol": 1e-10, "fatol": 1e-12})
-                best = max(best, float(-res.fun))
-            out.append(best)
-        return RhoBound(max(out), out[0], out[1])
-
-    # ------------------------------------------------------------ numerics
-    def casadi_functions(self) -> dict[str, ca.Function]:
-        """Named CasADi functions M(q, theta), C(q, qdot, theta), Omega(q, qdot, x1, x2)."""
-        q = ca.SX.sym("q", self.n)
-        qd = ca.SX.sym("qdot", self.n)
-        x1 = ca.SX.sym("x1", self.n)
-        x2 = ca.SX.sym("x2", self.n)
-        th = ca.SX.sym("theta", self.p)
-        mp = {s: q[k] for k, s in enumerate(self.q)}
-        mp.update({s: qd[k] for k, s in enumerate(self.qdot)})
-        mp.update({s: x1[k] for k, s in enumerate(self.x1)})
-        mp.update({s: x2[k] for k, s in enumerate(self.x2)})
-        mp.update({s: th[k] for k, s in enumerate(self.theta)})
-        return {
-            "M": ca.Function("M", [q, th], [matrix_to_casadi(self.M, mp)], ["q", "theta"], ["M"]),
-            "C": ca.Function("C", [q, qd, th], [matrix_to_casadi(self.C, mp)],
-                             ["q", "qdot", "theta"], ["C"]),
-            "Omega": ca.Function("Omega", [q, qd, x1, x2], [matrix_to_casadi(self.Omega, mp)],
-                                 ["q", "qdot", "x1", "x2"], ["Omega"]),
-        }
-
-    # -------------------------------------------------------------- exports
-    def export_json(self) -> str:
-        """CONTRACT.md's ``regressor --format json`` document."""
-        doc = {
-            "coordinates": [s.name for s in self.q],
-            "velocities": [s.name for s in self.qdot],
-            "x1": [s.name for s in self.x1],
-            "x2": [s.name for s in self.x2],
-            "parameters": [s.name for s in self.theta],
-            "regressor": [[str(e) for e in self.Omega.row(i)] for i in range(self.n)],
-            "coriolis": [[str(e) for e in self.C.row(i)] for i in range(self.n)],
-            "mass_matrix": [[str(e) for e in self.M.row(i)] for i in range(self.n)],
-            "skew_symmetric": bool(self.skew_symmetric),
-        }
-        return json.dumps(doc, indent=2)
-
-    def export_latex(self) -> str:
-        """LaTeX equations for M, C and Omega with the parameter vector."""
-        lines = [
-            f"% Regressor of model {self.name}: M(q) x_1 + C(q, \\dot q) x_2 = \\Omega(q, \\dot q, x_1, x_2) \\theta",
-            "\\begin{align}",
-            f"M(q) &= {sp.latex(self.M)} \\\\",
-            f"C(q, \\dot q) &= {sp.latex(self.C)} \\\\",
-            f"\\theta &= {sp.latex(sp.Matrix(self.theta))} \\\\",
-            f"\\Omega(q, \\dot q, x_1, x_2) &= {sp.latex(self.Omega)}",
-            "\\end{align}",
-        ]
-        return "\n".join(lines) + "\n"
-
-    def _cse(self):
-        """Common subexpressions of Omega and the map from symbols to array elements q[k], qdot[k], ..."""
-        subs, exprs = sp.cse(list(self.Omega), symbols=sp.numbered_symbols("w"), optimizations="basic")
-        arg_map = {}
-        for name, syms in (("q", self.q), ("qdot", self.qdot), ("x1", self.x1), ("x2", self.x2)):
-            for k, sym in enumerate(syms):
-                arg_map[sym] = sp.Symbol(f"{name}[{k}]")
-        return subs, exprs, arg_map
-
-    def export_c(self, function_name: str = "dptco_regressor") -> str:
-        """A C99 function writing Omega (row-major, n x p) with common subexpressions eliminated."""
-        subs, exprs, arg_map = self._cse()
-        out = [
-            f"/* Regressor of model '{self.name}': M(q) x1 + C(q, qdot) x2 = Omega theta.",
-            f" * theta = [{', '.join(s.name for s in self.theta)}]; Omega is {self.n} x {self.p}, row-major. */",
-            "#include <math.h>",
-            "",
-            f"void {function_name}(const double *q, const double *qdot, const double *x1,",
-            "                     const double *x2, double *Omega)",
-            "{",
-        ]
-        for sym, e in subs:
-            out.append(f"    const double {sym} = {sp.ccode(e.xreplace(arg_map), standard='C99')};")
-        for idx, e in enumerate(exprs):
-            out.append(f"    Omega[{idx}] = {sp.ccode(sp.sympify(e).xreplace(arg_map), standard='C99')};")
-        out.append("}")
-        return "\n".join(out) + "\n"
-
-    def export_python(self, function_name: str = "regressor") -> str:
-        """A Python module with a NumPy function ``regressor(q, qdot, x1, x2) -> (n, p) array``."""
-        from sympy.printing.numpy import NumPyPrinter
-
-        printer = NumPyPrinter({"fully_qualified_modules": True})
-        subs, exprs, arg_map = self._cse()
-        out = [
-            f'"""Regressor of model {self.name!r}: M(q) x1 + C(q, qdot) x2 = Omega theta.',
-            "",
-            f"theta = [{', '.join(s.name for s in self.theta)}]; generated by dptco_sym.",
-            '"""',
-            "import numpy",
-            "",
-            f"PARAMETERS = {[s.name for s in self.theta]!r}",
-            "",
-            "",
-            f"def {function_name}(q, qdot, x1, x2):",
-            f'    """Omega as a ({self.n}, {self.p}) array."""',
-        ]
-        for sym, e in subs:
-            out.append(f"    {sym} = {printer.doprint(e.xreplace(arg_map))}")
-        rows = []
-        for i in range(self.n):
-            row = [printer.doprint(sp.sympify(exprs[i * self.p + j]).xreplace(arg_map))
-                   for j in range(self.p)]
-            rows.append("[" + ", ".join(row) + "]")
-        out.append(f"    return numpy.array([{', '.join(rows)}], dtype=float)")
-        return "\n".join(out) + "\n"
-
-    def export_casadi(self) -> ca.Function:
-        """The named CasADi function Omega(q, qdot, x1, x2)."""
-        return self.casadi_functions()["Omega"]
 
 
 # ---------------------------------------------------------------- built-ins

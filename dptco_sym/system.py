@@ -12,7 +12,8 @@ import numpy as np
 
 from .errors import ModelError, ScenarioError
 from .graph import Graph, graph_from_spec
-from .model import ELModel, MassBounds, build_model
+from .model import ELModel, build_model
+from .model_bounds import MassBounds, mass_bounds
 from .objective import SourceSeeking, objective_from_scenario
 from .scenario import Scenario
 from .schedule import Schedule, schedule_from_spec
@@ -71,7 +72,7 @@ class NetworkedSystem:
         for box in self.theta_bounds:
             key = tuple(box)
             if key not in self._bounds_cache:
-                self._bounds_cache[key] = self.model.mass_bounds(box)
+                self._bounds_cache[key] = mass_bounds(self.model, box)
             out.append(self._bounds_cache[key])
         return out
 

@@ -1,17 +1,14 @@
-"""Issue 2: the symbolic model layer against independent derivations."""
+"""The symbolic model layer (M, C, Omega, Properties 1-2) against independent derivations."""
 from __future__ import annotations
 
-import ctypes
-import json
-import shutil
 import subprocess
 
 import numpy as np
 import pytest
 import sympy as sp
 
-from conftest import PAPER, POLAR, ROOT, run_cli, variant
-from dptco_sym.expr import parse_expression
+from conftest import POLAR, ROOT, run_cli, variant
+from dptco_sym.export import casadi_functions
 from dptco_sym.model import planar_arm, two_link
 
 rng = np.random.default_rng(7)
@@ -26,26 +23,13 @@ def paper_printed_omega(q, qd, x, y):
     ])
 
 
-def evaluate_json_regressor(doc, q, qd, x1, x2):
-    table = {}
-    for key, vals in (("coordinates", q), ("velocities", qd), ("x1", x1), ("x2", x2)):
-        for name, val in zip(doc[key], vals):
-            table[name] = val
-    syms = {name: sp.Symbol(name) for name in table}
-    out = np.array([[float(parse_expression(e, syms).subs({syms[k]: v for k, v in table.items()}))
-                     for e in row] for row in doc["regressor"]])
-    return out
-
-
-def test_paper_regressor_json_matches_printed_omega():
-    res = run_cli("regressor", PAPER, "--format", "json")
-    assert res.returncode == 0, res.stderr
-    doc = json.loads(res.stdout)
-    assert doc["parameters"] == ["p1", "p2", "p3"] and doc["skew_symmetric"] is True
+def test_two_link_regressor_matches_printed_omega():
+    m = two_link()
+    f = sp.lambdify([m.q, m.qdot, m.x1, m.x2], m.Omega, "numpy")
     for _ in range(25):
         q, qd, x, y = (rng.uniform(-3, 3, 2) for _ in range(4))
-        np.testing.assert_allclose(evaluate_json_regressor(doc, q, qd, x, y),
-                                   paper_printed_omega(q, qd, x, y), rtol=1e-13, atol=1e-13)
+        np.testing.assert_allclose(np.asarray(f(q, qd, x, y), dtype=float), paper_printed_omega(q, qd, x, y),
+                                   rtol=1e-13, atol=1e-13)
 
 
 def test_two_link_christoffel_equals_printed_coriolis_and_properties():
@@ -53,97 +37,6 @@ def test_two_link_christoffel_equals_printed_coriolis_and_properties():
     assert (m.christoffel_coriolis(m.M) - m.C).applyfunc(sp.simplify) == sp.zeros(2, 2)
     assert m.regressor_checks() == {"remainder_zero": True, "hessian_in_theta_zero": True,
                                     "zero_at_rest": True, "skew_symmetric": True}
-
-
-def test_two_link_mass_bounds_match_notes():
-    b = two_link().mass_bounds([(1.0, 2.0), (0.05, 0.2), (0.2, 0.5)])
-    # closed form: eigenvalues of [[p1 + 2 p2, p3 + p2], [p3 + p2, p3]] at the extreme vertices
-    def eig(p1, p2, p3):
-        return np.linalg.eigvalsh(np.array([[p1 + 2 * p2, p3 + p2], [p3 + p2, p3]]))
-    assert b.k_m_bar == pytest.approx(eig(2, 0.2, 0.5)[1], rel=1e-9)
-    assert b.k_m_low == pytest.approx(eig(1, 0.2, 0.2)[0], rel=1e-9)
-    assert round(b.k_m_bar, 4) == 2.6300 and round(b.k_m_low, 5) == 0.07889
-
-
-def test_rho_is_a_true_sup_of_the_property_2_ratio():
-    m = two_link()
-    rho = m.rho_bound(samples=4000)
-    f = sp.lambdify([m.q, m.qdot, m.x1, m.x2], m.Omega, "numpy")
-    worst = 0.0
-    for _ in range(5000):  # no sampled ratio exceeds rho
-        q = rng.uniform(-np.pi, np.pi, 2)
-        w = rng.normal(size=6) * 10 ** rng.uniform(-3, 3)
-        val = np.linalg.norm(np.asarray(f(q, w[:2], w[2:4], w[4:]), dtype=float), 2)
-        nw = np.linalg.norm(w)
-        worst = max(worst, val / (nw + nw**2))
-    assert worst <= rho.rho * (1 + 1e-9)
-    # independent route for the degree-1 part: it is [x1, c(2 x1 + x2), x2; 0, c x1, x1 + x2] (x = x1,
-    # c = cos q2); its sup over unit x and c in [-1, 1] on a dense deterministic grid.
-    c = np.linspace(-1, 1, 1001)[:, None]
-    phi = np.linspace(0, np.pi, 2001)[None, :]
-    a, b = np.cos(phi), np.sin(phi)
-    r1 = [a + 0 * c, c * (2 * a + b), b + 0 * c]
-    r2 = [0 * c + 0 * a, c * a, a + b + 0 * c]
-    g11 = sum(x * x for x in r1)
-    g22 = sum(x * x for x in r2)
-    g12 = sum(x * y for x, y in zip(r1, r2))
-    smax = np.sqrt((g11 + g22) / 2 + np.sqrt(((g11 - g22) / 2) ** 2 + g12**2))
-    assert rho.linear_part == pytest.approx(smax.max(), rel=1e-5)
-    assert rho.quadratic_part < rho.linear_part == rho.rho
-    assert rho.rho < 4.24  # tighter than the paper's printed constant
-
-
-# ------------------------------------------------------------------ polar arm
-def polar_M_C(q, qd, I, m):
-    """Hand derivation: M = diag(I + m r^2, m); Christoffel C = [[m r rdot, m r thdot], [-m r thdot, 0]]."""
-    r = q[1]
-    M = np.array([[I + m * r**2, 0.0], [0.0, m]])
-    C = np.array([[m * r * qd[1], m * r * qd[0]], [-m * r * qd[0], 0.0]])
-    return M, C
-
-
-def test_polar_arm_python_export_satisfies_property_2():
-    res = run_cli("regressor", POLAR, "--format", "python")
-    assert res.returncode == 0, res.stderr
-    ns: dict = {}
-    exec(compile(res.stdout, "polar_regressor.py", "exec"), ns)
-    assert ns["PARAMETERS"] == ["I", "m"]
-    for _ in range(25):
-        q, qd, x1, x2 = (rng.uniform(-2, 2, 2) for _ in range(4))
-        I, m = rng.uniform(0.1, 2.0, 2)
-        M, C = polar_M_C(q, qd, I, m)
-        np.testing.assert_allclose(ns["regressor"](q, qd, x1, x2) @ np.array([I, m]), M @ x1 + C @ x2,
-                                   rtol=1e-12, atol=1e-12)
-
-
-@pytest.mark.skipif(shutil.which("gcc") is None, reason="gcc not installed")
-def test_polar_arm_c_export_compiles_and_agrees(tmp_path):
-    res = run_cli("regressor", POLAR, "--format", "c")
-    assert res.returncode == 0, res.stderr
-    src = tmp_path / "reg.c"
-    src.write_text(res.stdout)
-    lib = tmp_path / "libreg.so"
-    subprocess.run(["gcc", "-std=c99", "-Wall", "-Werror", "-O2", "-shared", "-fPIC", str(src), "-o", str(lib), "-lm"],
-                   check=True)
-    so = ctypes.CDLL(str(lib))
-    dp = ctypes.POINTER(ctypes.c_double)
-    so.dptco_regressor.argtypes = [dp] * 5
-    for _ in range(25):
-        q, qd, x1, x2 = (rng.uniform(-2, 2, 2) for _ in range(4))
-        out = np.zeros(4)
-        so.dptco_regressor(*(np.ascontiguousarray(a).ctypes.data_as(dp) for a in (q, qd, x1, x2, out)))
-        I, m = rng.uniform(0.1, 2.0, 2)
-        M, C = polar_M_C(q, qd, I, m)
-        np.testing.assert_allclose(out.reshape(2, 2) @ np.array([I, m]), M @ x1 + C @ x2, rtol=1e-12, atol=1e-12)
-
-
-def test_latex_and_casadi_exports():
-    res = run_cli("regressor", PAPER, "--format", "latex")
-    assert res.returncode == 0 and "\\Omega" in res.stdout and "\\begin{align}" in res.stdout
-    f = two_link().export_casadi()
-    assert f.name_in() == ["q", "qdot", "x1", "x2"] and f.name_out() == ["Omega"]
-    q, qd, x, y = (rng.uniform(-2, 2, 2) for _ in range(4))
-    np.testing.assert_allclose(np.array(f(q, qd, x, y)), paper_printed_omega(q, qd, x, y), atol=1e-14)
 
 
 # ------------------------------------------------------------------ bad models
@@ -209,7 +102,7 @@ def test_planar_three_link_regressor_matches_newton_euler():
     assert model.p == 5 and deriv.base == ("J1R", "J2R", "J3R", "h2R", "h3R")
     mass, com, inertia = [2.0, 1.5, 0.7], [0.45, 0.3, 0.2], [0.12, 0.08, 0.02]
     theta = np.array(deriv.base_values(mass, com, inertia))
-    f = model.casadi_functions()["Omega"]
+    f = casadi_functions(model)["Omega"]
     for _ in range(20):
         q, qd, qdd = (rng.uniform(-2, 2, 3) for _ in range(3))
         tau_regressor = np.array(f(q, qd, qdd, qd)) @ theta
