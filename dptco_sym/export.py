@@ -8,9 +8,11 @@ from __future__ import annotations
 import json
 
 import casadi as ca
+import numpy as np
 import sympy as sp
 
-from .expr import matrix_to_casadi
+from .cache import CacheFormatError, cache_key, parse_srepr, progress
+from .expr import matrix_to_casadi, to_casadi
 from .model import ELModel
 
 FORMATS = ("json", "latex", "c", "python", "casadi")
@@ -67,9 +69,68 @@ def export_latex(model: ELModel) -> str:
     return "\n".join(lines) + "\n"
 
 
+def common_subexpressions(model: ELModel) -> tuple[list[tuple[sp.Symbol, sp.Expr]], list[sp.Expr]]:
+    """``sp.cse`` of Omega (symbols w0, w1, ...), read from the model's derivation cache when
+    there, and then accepted only if it evaluates to Omega at random points."""
+    store = model.cache
+    key = cache_key("cse", {"model": model.cache_key})
+    if store is not None:
+        got = _load_cse(store.load(key), model)
+        if got is not None:
+            return got
+    with progress(1, f"common subexpressions of {model.name}") as bar:
+        subs, exprs = sp.cse(list(model.Omega), symbols=sp.numbered_symbols("w"), optimizations="basic")
+        bar.update()
+    if store is not None:
+        store.store(key, {"subs": [[s.name, sp.srepr(e)] for s, e in subs],
+                          "exprs": [sp.srepr(sp.sympify(e)) for e in exprs]})
+    return subs, exprs
+
+
+def _load_cse(data: dict | None, model: ELModel):
+    if data is None:
+        return None
+    table = model.symbol_table()
+    subs = []
+    try:
+        for k, (name, text) in enumerate(data["subs"]):
+            if name != f"w{k}" or name in table:
+                return None
+            e = parse_srepr(text, table)
+            table[name] = sp.Symbol(name)
+            subs.append((table[name], e))
+        exprs = [parse_srepr(t, table) for t in data["exprs"]]
+    except (CacheFormatError, KeyError, TypeError, ValueError):
+        return None
+    if len(exprs) != model.n * model.p or not _cse_reproduces(model, subs, exprs):
+        return None
+    return subs, exprs
+
+
+def _cse_reproduces(model: ELModel, subs, exprs, points: int = 2) -> bool:
+    """Numeric check (CasADi) that the subexpressions rebuild Omega."""
+    syms = model.q + model.qdot + model.x1 + model.x2
+    z = ca.SX.sym("z", len(syms))
+    mp = dict(zip(syms, ca.vertsplit(z)))
+    try:
+        for s, e in subs:
+            mp[s] = to_casadi(e, mp)
+        rebuilt = ca.vertcat(*(to_casadi(sp.sympify(e), mp) for e in exprs))
+        direct = ca.vertcat(*(to_casadi(e, mp) for e in model.Omega))
+    except Exception:  # noqa: BLE001 - anything the translator refuses is a miss
+        return False
+    f = ca.Function("cse_check", [z], [rebuilt, direct])
+    rng = np.random.default_rng(0)
+    for _ in range(points):
+        a, b = (np.asarray(v).ravel() for v in f(rng.uniform(-2.0, 2.0, len(syms))))
+        if not np.allclose(a, b, rtol=1e-10, atol=1e-10):
+            return False
+    return True
+
+
 def _cse(model: ELModel):
     """Common subexpressions of Omega and the map from symbols to array elements q[k], qdot[k], ..."""
-    subs, exprs = sp.cse(list(model.Omega), symbols=sp.numbered_symbols("w"), optimizations="basic")
+    subs, exprs = common_subexpressions(model)
     arg_map = {}
     for name, syms in (("q", model.q), ("qdot", model.qdot), ("x1", model.x1), ("x2", model.x2)):
         for k, sym in enumerate(syms):

@@ -23,6 +23,8 @@ from functools import cached_property
 import numpy as np
 import sympy as sp
 
+from .cache import (CacheFormatError, cache_key, matrix_from_srepr, matrix_to_srepr, parse_srepr, progress,
+                    resolve_cache)
 from .errors import ModelError
 from .expr import ExpressionError, parse_expression, symbols_vector
 
@@ -56,7 +58,9 @@ class ELModel:
     """
 
     def __init__(self, name: str, q: list[sp.Symbol], theta: list[sp.Symbol], M: sp.Matrix,
-                 C: sp.Matrix | None = None, q_bounds=None, notes: tuple[str, ...] = ()):
+                 C: sp.Matrix | None = None, q_bounds=None, notes: tuple[str, ...] = (), cache=True):
+        """``cache``: True for the environment's derivation cache (:mod:`dptco_sym.cache`),
+        False for none, or a :class:`~dptco_sym.cache.DerivationCache`."""
         self.name = name
         self.q = list(q)
         self.theta = list(theta)
@@ -73,20 +77,97 @@ class ELModel:
             raise ModelError(f"model {name}: mass matrix must be {self.n}x{self.n} (one row per coordinate), got {M.shape}")
         self._rng = np.random.default_rng(_RNG_SEED)
         self.notes = list(notes)
-        self._check_mass_matrix(M)
-        self.M = M
-        self.coriolis_given = C is not None
-        self.C = sp.Matrix(C) if C is not None else self.christoffel_coriolis(M)
-        if self.C.shape != (self.n, self.n):
-            raise ModelError(f"model {name}: coriolis must be {self.n}x{self.n}, got {self.C.shape}")
         self.q_bounds = q_bounds
-        self._check_property_1()
-        self.Omega = self._derive_regressor()
+        self.coriolis_given = C is not None
+        if C is not None:
+            C = sp.Matrix(C)
+            if C.shape != (self.n, self.n):
+                raise ModelError(f"model {name}: coriolis must be {self.n}x{self.n}, got {C.shape}")
+        self.cache = resolve_cache(cache)
+        self.cache_key = cache_key("el_model", {
+            "name": name, "q": names, "theta": [s.name for s in self.theta], "M": matrix_to_srepr(M),
+            "C": None if C is None else matrix_to_srepr(C)})
+        self.M = M
+        if not self._load_cached():
+            self._derive(M, C)
+            if self.cache is not None:
+                self.cache.store(self.cache_key, {"C": matrix_to_srepr(self.C),
+                                                  "Omega": matrix_to_srepr(self.Omega)})
+
+    def _derive(self, M: sp.Matrix, C: sp.Matrix | None) -> None:
+        """The checks and derivations of Properties 1-2 (progress bar on stderr when slow)."""
+        with progress(4, f"deriving model {self.name}") as bar:
+            self._check_mass_matrix(M)
+            bar.update()
+            self.C = C if C is not None else self.christoffel_coriolis(M)
+            bar.update()
+            self._check_property_1()
+            bar.update()
+            self.Omega = self._derive_regressor()
+            bar.update()
+
+    def symbol_table(self) -> dict[str, sp.Symbol]:
+        """Every symbol of the model by name: q, theta, qdot, x1, x2."""
+        return {s.name: s for s in self.q + self.theta + self.qdot + self.x1 + self.x2}
+
+    def _load_cached(self) -> bool:
+        """C and Omega from the derivation cache, accepted only if a numeric spot check of
+        Properties 1-2 passes (a corrupted or tampered entry is a miss)."""
+        data = self.cache.load(self.cache_key) if self.cache is not None else None
+        if data is None:
+            return False
+        try:
+            table = self.symbol_table()
+            C = matrix_from_srepr(data.get("C"), table, (self.n, self.n))
+            Omega = matrix_from_srepr(data.get("Omega"), table, (self.n, self.p))
+        except CacheFormatError:
+            return False
+        if not self._spot_check(C, Omega):
+            return False
+        self.C, self.Omega, self.skew_symmetric = C, Omega, True
+        return True
+
+    def _spot_check(self, C: sp.Matrix, Omega: sp.Matrix, points: int = 2) -> bool:
+        """At random points, numerically (CasADi, derivatives by AD): C equals the
+        Christoffel C (or the given C), Mdot - 2C is skew, ``M x1 + C x2 = Omega theta``
+        and ``Omega(q, 0, 0, 0) = 0``."""
+        import casadi as ca
+
+        from .expr import matrix_to_casadi
+
+        n = self.n
+        q, qd, x1, x2 = (ca.SX.sym(k, n) for k in ("q", "qd", "x1", "x2"))
+        th = ca.SX.sym("th", self.p)
+        mp = dict(zip(self.q, ca.vertsplit(q))) | dict(zip(self.qdot, ca.vertsplit(qd)))
+        mp |= dict(zip(self.x1, ca.vertsplit(x1))) | dict(zip(self.x2, ca.vertsplit(x2)))
+        mp |= dict(zip(self.theta, ca.vertsplit(th)))
+        try:
+            Mc, Cc, Oc = (matrix_to_casadi(e, mp) for e in (self.M, C, Omega))
+        except Exception:  # noqa: BLE001 - anything the translator refuses is a miss
+            return False
+        dM = [ca.reshape(ca.jacobian(Mc, q[i]), n, n) for i in range(n)]  # dM/dq_i (column-major)
+        Mdot = sum((dM[i] * qd[i] for i in range(n)), ca.SX.zeros(n, n))
+        S = Mdot - 2 * Cc
+        Cchr = ca.SX.zeros(n, n)
+        for k in range(n):
+            for j in range(n):
+                Cchr[k, j] = sum(0.5 * (dM[i][k, j] + dM[j][k, i] - dM[k][i, j]) * qd[i] for i in range(n))
+        outs = [ca.mtimes(Mc, x1) + ca.mtimes(Cc, x2) - ca.mtimes(Oc, th), S + S.T,
+                ca.substitute(Oc, ca.vertcat(qd, x1, x2), ca.SX.zeros(3 * n)), Cc - Cchr, Mc]
+        f = ca.Function("spot", [q, qd, x1, x2, th], outs)
+        rng = np.random.default_rng(_RNG_SEED)
+        for _ in range(points):
+            vals = [np.asarray(v) for v in f(*(rng.uniform(-2.0, 2.0, k) for k in (n, n, n, n, self.p)))]
+            scale = 1.0 + float(np.abs(vals[-1]).max())
+            checked = vals[:3] if self.coriolis_given else vals[:4]
+            if any(not np.all(np.abs(v) <= 1e-9 * scale) for v in checked):
+                return False
+        return True
 
     # ------------------------------------------------------------------ build
     @classmethod
     def from_mass_matrix(cls, name: str, coordinates, parameters, mass_matrix, coriolis=None,
-                         q_bounds=None) -> "ELModel":
+                         q_bounds=None, cache=True) -> "ELModel":
         """Parse string expressions (whitelist parser of :mod:`dptco_sym.expr`)."""
         q = symbols_vector(coordinates)
         theta = symbols_vector(parameters)
@@ -103,7 +184,7 @@ class ELModel:
                 C = sp.Matrix([[parse_expression(e, table) for e in row] for row in coriolis])
             except ExpressionError as exc:
                 raise ModelError(f"model.coriolis: {exc} (velocities are named <coordinate>_dot)") from None
-        return cls(name, q, theta, M, C, q_bounds=q_bounds)
+        return cls(name, q, theta, M, C, q_bounds=q_bounds, cache=cache)
 
     def _check_mass_matrix(self, M: sp.Matrix) -> None:
         syms = self.q + self.theta
@@ -131,13 +212,21 @@ class ELModel:
         """C_kj = sum_i c_ijk qdot_i, c_ijk = (dM_kj/dq_i + dM_ki/dq_j - dM_ij/dq_k) / 2."""
         n = self.n
         C = sp.zeros(n, n)
-        for k in range(n):
-            for j in range(n):
-                C[k, j] = sp.simplify(sum(
-                    sp.Rational(1, 2) * (sp.diff(M[k, j], self.q[i]) + sp.diff(M[k, i], self.q[j])
-                                         - sp.diff(M[i, j], self.q[k])) * self.qdot[i]
-                    for i in range(n)))
+        raw = self._christoffel_unsimplified(M)
+        with progress(n * n, "Christoffel symbols") as bar:
+            for k in range(n):
+                for j in range(n):
+                    C[k, j] = sp.simplify(raw[k, j])
+                    bar.update()
         return C
+
+    def _christoffel_unsimplified(self, M: sp.Matrix | None = None) -> sp.Matrix:
+        M = self.M if M is None else M
+        n = self.n
+        return sp.Matrix(n, n, lambda k, j: sum(
+            sp.Rational(1, 2) * (sp.diff(M[k, j], self.q[i]) + sp.diff(M[k, i], self.q[j])
+                                 - sp.diff(M[i, j], self.q[k])) * self.qdot[i]
+            for i in range(n)))
 
     @cached_property
     def M_dot(self) -> sp.Matrix:
@@ -243,7 +332,7 @@ class PlanarArmDerivation:
         return tuple(float(np.dot(np.array(row, dtype=float), vec)) for row in self.R)
 
 
-def planar_arm_standard_mass_matrix(lengths) -> tuple[list[sp.Symbol], list[sp.Symbol], sp.Matrix]:
+def planar_arm_standard_mass_matrix(lengths, simplify: bool = True) -> tuple[list[sp.Symbol], list[sp.Symbol], sp.Matrix]:
     """M(q) of a planar n-link revolute arm from its kinetic energy.
 
     Per link i: mass m_i, first moment h_i = m_i c_i, second moment about its joint
@@ -267,12 +356,14 @@ def planar_arm_standard_mass_matrix(lengths) -> tuple[list[sp.Symbol], list[sp.S
             + J[i] * phids[i] ** 2 / 2
         vx += -lengths[i] * sp.sin(phis[i]) * phids[i]
         vy += lengths[i] * sp.cos(phis[i]) * phids[i]
+    if not simplify:  # the same M, unsimplified (cheap; used to check a cached regrouping)
+        return q, J + h + m, sp.Matrix(n, n, lambda a, b: sp.diff(T, qd[a], qd[b]))
     T = sp.expand(T)
     M = sp.Matrix(n, n, lambda a, b: sp.simplify(sp.diff(T, qd[a], qd[b])))
     return q, J + h + m, M
 
 
-def planar_arm(lengths, name: str | None = None) -> tuple[ELModel, PlanarArmDerivation]:
+def planar_arm(lengths, name: str | None = None, cache=True) -> tuple[ELModel, PlanarArmDerivation]:
     """A planar n-link arm (n = 2..4) with its parameters regrouped into base parameters.
 
     The mass matrix is linear in the 3n standard parameters phi = (J_i, h_i, m_i);
@@ -289,6 +380,28 @@ def planar_arm(lengths, name: str | None = None) -> tuple[ELModel, PlanarArmDeri
     if not 2 <= n <= 4:
         raise ModelError(f"planar arm: 2 to 4 links supported, got {n}")
     L = tuple(sp.nsimplify(float(l), rational=True) for l in lengths)
+    store = resolve_cache(cache)
+    key = cache_key("planar_arm", {"lengths": [str(x) for x in L]})
+    regrouped = _load_regrouping(store.load(key), L) if store is not None else None
+    if regrouped is None:
+        regrouped = _regroup_planar_arm(L)
+        if store is not None:
+            q, phi, base_names, R, M_base = regrouped
+            store.store(key, {"R": [[sp.srepr(e) for e in row] for row in R], "base": base_names,
+                              "M": matrix_to_srepr(M_base)})
+    q, phi, base_names, R, M_base = regrouped
+    beta = symbols_vector(base_names)
+    model = ELModel(name or f"planar_arm_{n}", q, beta, M_base, cache=store or False,
+                    notes=("regrouped: " + "; ".join(
+                        f"{base_names[j]} = " + str(sum(R[j][k] * phi[k] for k in range(len(phi))))
+                        for j in range(len(base_names))),))
+    deriv = PlanarArmDerivation(tuple(s.name for s in phi), tuple(base_names), tuple(R), L)
+    return model, deriv
+
+
+def _regroup_planar_arm(L):
+    """The regrouping of :func:`planar_arm`: q, phi, base names, R and M(q, beta)."""
+    n = len(L)
     q, phi, M = planar_arm_standard_mass_matrix(L)
     rows = []
     for a in range(n):
@@ -309,12 +422,55 @@ def planar_arm(lengths, name: str | None = None) -> tuple[ELModel, PlanarArmDeri
     for j, piv in enumerate(pivots):
         M_base += beta[j] * M.diff(phi[piv])
     M_base = M_base.applyfunc(sp.simplify)
-    model = ELModel(name or f"planar_arm_{n}", q, beta, M_base,
-                    notes=("regrouped: " + "; ".join(
-                        f"{base_names[j]} = " + str(sum(R[j][k] * phi[k] for k in range(len(phi))))
-                        for j in range(len(pivots))),))
-    deriv = PlanarArmDerivation(tuple(s.name for s in phi), tuple(base_names), tuple(R), L)
-    return model, deriv
+    return q, phi, base_names, R, M_base
+
+
+def _load_regrouping(data: dict | None, lengths):
+    """A cached regrouping, or None on a miss (absent, malformed, or not reproducing M)."""
+    if data is None:
+        return None
+    n = len(lengths)
+    q = symbols_vector([f"q{i + 1}" for i in range(n)])
+    phi = symbols_vector([f"{c}{i + 1}" for c in "Jhm" for i in range(n)])
+    base = data.get("base")
+    if not isinstance(base, list) or not all(isinstance(b, str) and b[:-1] in {s.name for s in phi}
+                                             and b.endswith("R") for b in base):
+        return None
+    table = {s.name: s for s in q + symbols_vector(base)}
+    try:
+        R = [tuple(parse_srepr(e, {}) for e in row) for row in data.get("R", [])]
+        M_base = matrix_from_srepr(data.get("M"), table, (n, n))
+    except (CacheFormatError, TypeError):
+        return None
+    if len(R) != len(base) or any(len(row) != len(phi) or not all(e.is_Rational for e in row) for row in R):
+        return None
+    if not _regrouping_reproduces(lengths, q, phi, base, R, M_base):
+        return None
+    return q, phi, base, R, M_base
+
+
+def _regrouping_reproduces(lengths, q, phi, base, R, M_base, points: int = 2) -> bool:
+    """Numeric check (CasADi) that M(q, beta = R phi) is the kinetic-energy M(q, phi)."""
+    import casadi as ca
+
+    from .expr import matrix_to_casadi
+
+    _, _, M_phi = planar_arm_standard_mass_matrix(lengths, simplify=False)
+    qs, ps = ca.SX.sym("q", len(q)), ca.SX.sym("phi", len(phi))
+    mp = dict(zip(q, ca.vertsplit(qs))) | dict(zip(phi, ca.vertsplit(ps)))
+    try:
+        beta = [sum((float(r) * mp[ph] for r, ph in zip(row, phi) if r != 0), ca.SX(0)) for row in R]
+        mp_base = dict(zip(q, ca.vertsplit(qs))) | dict(zip(symbols_vector(base), beta))
+        f = ca.Function("regroup", [qs, ps], [matrix_to_casadi(M_base, mp_base) - matrix_to_casadi(M_phi, mp),
+                                              matrix_to_casadi(M_phi, mp)])
+    except Exception:  # noqa: BLE001 - anything the translator refuses is a miss
+        return False
+    rng = np.random.default_rng(_RNG_SEED)
+    for _ in range(points):
+        d, ref = (np.asarray(v) for v in f(rng.uniform(-2.0, 2.0, len(q)), rng.uniform(0.1, 2.0, len(phi))))
+        if not np.all(np.abs(d) <= 1e-10 * (1 + np.abs(ref).max())):
+            return False
+    return True
 
 
 def build_model(spec) -> tuple[ELModel, tuple[tuple[float, ...], ...] | None]:

@@ -50,3 +50,18 @@ def paper_system():
     from dptco_sym.system import build_system
 
     return build_system(load_scenario(PAPER))
+
+
+@pytest.fixture(scope="session", autouse=True)
+def _derivation_cache(tmp_path_factory):
+    """A fresh derivation cache per test session (also for CLI subprocesses), so that no test
+    reads results a user's cache holds from an older version."""
+    import os
+
+    old = os.environ.get("DPTCO_CACHE_DIR")
+    os.environ["DPTCO_CACHE_DIR"] = str(tmp_path_factory.mktemp("derivations"))
+    yield
+    if old is None:
+        os.environ.pop("DPTCO_CACHE_DIR", None)
+    else:
+        os.environ["DPTCO_CACHE_DIR"] = old
