@@ -74,7 +74,8 @@ class ELModel:
             raise ModelError(f"model {name}: symbol names collide: {sorted(all_names)}")
         M = sp.Matrix(M)
         if M.shape != (self.n, self.n):
-            raise ModelError(f"model {name}: mass matrix must be {self.n}x{self.n} (one row per coordinate), got {M.shape}")
+            raise ModelError(f"model {name}: mass matrix must be {self.n}x{self.n} (one row per coordinate), "
+                             f"got {M.shape}")
         self._rng = np.random.default_rng(_RNG_SEED)
         self.notes = list(notes)
         self.q_bounds = q_bounds
@@ -332,7 +333,8 @@ class PlanarArmDerivation:
         return tuple(float(np.dot(np.array(row, dtype=float), vec)) for row in self.R)
 
 
-def planar_arm_standard_mass_matrix(lengths, simplify: bool = True) -> tuple[list[sp.Symbol], list[sp.Symbol], sp.Matrix]:
+def planar_arm_standard_mass_matrix(lengths, simplify: bool = True
+                                    ) -> tuple[list[sp.Symbol], list[sp.Symbol], sp.Matrix]:
     """M(q) of a planar n-link revolute arm from its kinetic energy.
 
     Per link i: mass m_i, first moment h_i = m_i c_i, second moment about its joint
@@ -379,7 +381,7 @@ def planar_arm(lengths, name: str | None = None, cache=True) -> tuple[ELModel, P
     n = len(lengths)
     if not 2 <= n <= 4:
         raise ModelError(f"planar arm: 2 to 4 links supported, got {n}")
-    L = tuple(sp.nsimplify(float(l), rational=True) for l in lengths)
+    L = tuple(sp.nsimplify(float(length), rational=True) for length in lengths)
     store = resolve_cache(cache)
     key = cache_key("planar_arm", {"lengths": [str(x) for x in L]})
     regrouped = _load_regrouping(store.load(key), L) if store is not None else None

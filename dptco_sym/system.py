@@ -67,22 +67,40 @@ class NetworkedSystem:
         return self.model.p
 
     def mass_bounds(self) -> list[MassBounds]:
-        """Property 3 per agent (computed once per distinct parameter box)."""
+        """Property 3 per agent (computed once per distinct parameter box). A box on which M(q)
+        is not positive definite is bad input naming the agent, the corner and q."""
         out = []
-        for box in self.theta_bounds:
+        for i, box in enumerate(self.theta_bounds):
             key = tuple(box)
             if key not in self._bounds_cache:
-                self._bounds_cache[key] = mass_bounds(self.model, box)
+                try:
+                    self._bounds_cache[key] = mass_bounds(self.model, box)
+                except ModelError as exc:
+                    raise ScenarioError(self.scenario.path, f"model.theta_bounds[{i}]",
+                                        f"a parameter box on which M(q) is positive definite; agent {i}: {exc}") \
+                        from None
             out.append(self._bounds_cache[key])
         return out
 
     @cached_property
     def k_m_low(self) -> np.ndarray:
+        """Attained (numeric) k_mlow per agent."""
         return np.array([b.k_m_low for b in self.mass_bounds()])
 
     @cached_property
     def k_m_bar(self) -> np.ndarray:
+        """Attained (numeric) k_mbar per agent."""
         return np.array([b.k_m_bar for b in self.mass_bounds()])
+
+    @cached_property
+    def k_m_low_proven(self) -> np.ndarray:
+        """Proven lower bounds of k_mlow per agent (<= k_m_low; NaN where no proof was possible)."""
+        return np.array([np.nan if b.k_m_low_proven is None else b.k_m_low_proven for b in self.mass_bounds()])
+
+    @cached_property
+    def k_m_bar_proven(self) -> np.ndarray:
+        """Proven upper bounds of k_mbar per agent (>= k_m_bar; NaN where no proof was possible)."""
+        return np.array([np.nan if b.k_m_bar_proven is None else b.k_m_bar_proven for b in self.mass_bounds()])
 
     @cached_property
     def z_star(self) -> np.ndarray:

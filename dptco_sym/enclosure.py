@@ -1,0 +1,230 @@
+"""Proven bounds on the eigenvalues of ``M(q, theta)`` over a box (Property 3).
+
+``M = sum_k theta_k M_k(q)`` is affine in theta, so ``lambda_max`` is convex and
+``lambda_min`` concave in theta and their extremes over the theta box are at its
+vertices (exact). Over q, a branch-and-bound over cells of the q box gives, per cell Q
+and vertex theta:
+
+* an interval enclosure ``[M](Q)`` of every entry (mpmath's outward-rounded interval
+  arithmetic, ``mpmath.iv``, on the coefficient matrices ``M_k``);
+* its midpoint A and radius R, so ``M(q) = A + E(q)`` with ``|E| <= R`` entrywise and
+  ``||E||_2 <= min(||R||_F, ||R||_inf)`` (R is nonnegative and symmetric);
+* Weyl's inequality ``|lambda_i(A + E) - lambda_i(A)| <= ||E||_2``;
+* floating-point eigenvalues of A widened by a margin that is then *proven*: ``t I - A``
+  (resp. ``A - t I``) is shown positive definite by an LDL^T factorisation in exact
+  rational arithmetic (:class:`fractions.Fraction`), so ``lambda_max(A) < t``.
+
+Cells whose bound cannot beat the attained value by more than the tolerance are split
+(widest side first) until the gap closes or the cell budget is spent; in either case
+the returned bound is proven, only its tightness differs.
+"""
+from __future__ import annotations
+
+import heapq
+import itertools
+import math
+from dataclasses import dataclass
+from fractions import Fraction
+
+import mpmath
+import numpy as np
+import sympy as sp
+from mpmath import iv
+
+
+class NotEnclosable(ValueError):
+    """An expression outside what the interval evaluator handles (no proof is attempted)."""
+
+
+def interval_eval(expr: sp.Expr, env: dict):
+    """An outward-rounded interval enclosure of ``expr`` with symbols bound to intervals in ``env``."""
+    if expr.is_Symbol:
+        return env[expr]
+    if expr.is_Integer:
+        return iv.mpf(int(expr))
+    if expr.is_Rational:
+        return iv.mpf(int(expr.p)) / iv.mpf(int(expr.q))
+    if expr.is_Float:
+        return iv.mpf(mpmath.mpf(expr._mpf_))
+    if expr is sp.pi:
+        return iv.pi
+    if expr is sp.E:
+        return iv.e
+    if expr.is_Add:
+        out = iv.mpf(0)
+        for a in expr.args:
+            out = out + interval_eval(a, env)
+        return out
+    if expr.is_Mul:
+        out = iv.mpf(1)
+        for a in expr.args:
+            out = out * interval_eval(a, env)
+        return out
+    if expr.is_Pow:
+        base, ex = expr.args
+        b = interval_eval(base, env)
+        if ex.is_Integer:
+            k = int(ex)
+            if k >= 0:
+                return b**k
+            return iv.mpf(1) / b**(-k)
+        if ex == sp.Rational(1, 2):
+            return iv.sqrt(b)
+        return iv.exp(interval_eval(ex, env) * iv.log(b))
+    funcs = {sp.sin: iv.sin, sp.cos: iv.cos, sp.tan: iv.tan, sp.exp: iv.exp, sp.log: iv.log}
+    if expr.func in funcs and len(expr.args) == 1:
+        return funcs[expr.func](interval_eval(expr.args[0], env))
+    raise NotEnclosable(f"no interval extension for {expr.func.__name__}")
+
+
+def _lo(x) -> float:
+    return math.nextafter(float(mpmath.mpf(x._mpi_[0])), -math.inf)
+
+
+def _hi(x) -> float:
+    return math.nextafter(float(mpmath.mpf(x._mpi_[1])), math.inf)
+
+
+def exact_positive_definite(B: np.ndarray, shift: float) -> bool:
+    """Whether ``B - shift I`` is positive definite, decided exactly (rational LDL^T, no pivoting:
+    a symmetric matrix is positive definite iff every pivot is positive)."""
+    n = B.shape[0]
+    A = [[Fraction(float(B[i, j])) - (Fraction(shift) if i == j else 0) for j in range(n)] for i in range(n)]
+    for k in range(n):
+        piv = A[k][k]
+        if piv <= 0:
+            return False
+        for i in range(k + 1, n):
+            f = A[i][k] / piv
+            if f:
+                for j in range(k + 1, n):
+                    A[i][j] -= f * A[k][j]
+    return True
+
+
+def proven_extreme_eigenvalues(A: np.ndarray) -> tuple[float, float]:
+    """``(l, u)`` with ``l < lambda_min(A)`` and ``lambda_max(A) < u``, proven exactly."""
+    lam = np.linalg.eigvalsh(A)
+    scale = max(1.0, float(np.abs(lam).max()))
+    margin = 8 * A.shape[0] * np.finfo(float).eps * scale
+    lo = hi = None
+    for _ in range(60):
+        if lo is None and exact_positive_definite(A, float(lam[0]) - margin):
+            lo = float(lam[0]) - margin
+        if hi is None and exact_positive_definite(-A, -(float(lam[-1]) + margin)):
+            hi = float(lam[-1]) + margin
+        if lo is not None and hi is not None:
+            return lo, hi
+        margin *= 4
+    raise ArithmeticError("eigenvalue margin could not be proven")  # pragma: no cover
+
+
+@dataclass(frozen=True)
+class Enclosure:
+    """Proven ``lower <= lambda_min`` and ``lambda_max <= upper`` over the box, the cells used,
+    and whether the gaps to the attained values reached the tolerance."""
+
+    lower: float
+    upper: float
+    cells: int
+    converged: bool
+
+
+class _Cells:
+    """Coefficient enclosures ``[M_k](Q)`` per cell, computed once."""
+
+    def __init__(self, coeffs, qsyms, n):
+        self.coeffs, self.qsyms, self.n = coeffs, qsyms, n
+        self.memo: dict = {}
+
+    def entries(self, cell):
+        if cell not in self.memo:
+            env = {s: iv.mpf([a, b]) for s, (a, b) in zip(self.qsyms, cell)}
+            self.memo[cell] = [[[interval_eval(e, env) if e != 0 else None for e in row] for row in Mk]
+                               for Mk in self.coeffs]
+        return self.memo[cell]
+
+    def bounds(self, cell, theta) -> tuple[float, float]:
+        """Proven (lower of lambda_min, upper of lambda_max) of M(q, theta) over the cell."""
+        E = self.entries(cell)
+        n = self.n
+        A = np.zeros((n, n))
+        R = np.zeros((n, n))
+        for i in range(n):
+            for j in range(i, n):
+                acc = iv.mpf(0)
+                for k, th in enumerate(theta):
+                    if E[k][i][j] is not None and th != 0:
+                        acc = acc + iv.mpf(th) * E[k][i][j]
+                a, b = _lo(acc), _hi(acc)
+                mid = 0.5 * (a + b) if math.isfinite(a + b) else math.nan
+                A[i, j] = A[j, i] = mid
+                R[i, j] = R[j, i] = math.nextafter(max(mid - a, b - mid), math.inf)
+        if not np.all(np.isfinite(A)) or not np.all(np.isfinite(R)):
+            return -math.inf, math.inf
+        fro = _hi(iv.sqrt(sum((iv.mpf(float(r)) ** 2 for r in R.ravel()), iv.mpf(0))))
+        row = max(_hi(sum((iv.mpf(float(r)) for r in R[i]), iv.mpf(0))) for i in range(n))
+        rad = min(fro, row)
+        lo, hi = proven_extreme_eigenvalues(A)
+        return math.nextafter(lo - rad, -math.inf), math.nextafter(hi + rad, math.inf)
+
+
+def _split(cell):
+    if not cell:
+        return None
+    widths = [b - a for a, b in cell]
+    k = int(np.argmax(widths))
+    a, b = cell[k]
+    m = 0.5 * (a + b)
+    if not a < m < b:
+        return None
+    return (cell[:k] + ((a, m),) + cell[k + 1:], cell[:k] + ((m, b),) + cell[k + 1:])
+
+
+def enclose_eigenvalues(M: sp.Matrix, theta_syms, q_syms, q_box, vertices, attained_low: float,
+                        attained_bar: float, rel_tol: float = 2e-4, cell_budget: int = 4000) -> Enclosure:
+    """Proven bounds on ``min lambda_min`` and ``max lambda_max`` of ``M(q, theta)`` over the q box
+    (the coordinates ``q_syms``; others must not appear) and the theta vertices."""
+    n = M.shape[0]
+    coeffs = [[[sp.expand(M[i, j].diff(th)) for j in range(n)] for i in range(n)] for th in theta_syms]
+    cells = _Cells(coeffs, list(q_syms), n)
+    root = tuple((float(a), float(b)) for a, b in q_box)
+    counter = itertools.count()
+    used = 0
+    results = {}
+    budget_each = max(1, cell_budget // 2)
+    for which in ("low", "bar"):
+        target = attained_low - rel_tol * abs(attained_low) if which == "low" else \
+            attained_bar + rel_tol * abs(attained_bar)
+        heap = []
+        spent = 0
+
+        def push(cell, v, which=which, heap=heap):
+            lo, hi = cells.bounds(cell, vertices[v])
+            key = lo if which == "low" else -hi
+            heapq.heappush(heap, (key, next(counter), v, cell))
+
+        for v in range(len(vertices)):
+            push(root, v)
+            spent += 1
+        converged = True
+        while True:
+            key, _, v, cell = heap[0]
+            worst = key if which == "low" else -key
+            if (which == "low" and worst >= target) or (which == "bar" and worst <= target):
+                break
+            if spent >= budget_each:
+                converged = False
+                break
+            parts = _split(cell)
+            if parts is None:  # a cell too small to split: its bound is final
+                converged = False
+                break
+            heapq.heappop(heap)
+            for c in parts:
+                push(c, v)
+                spent += 1
+        results[which] = (worst, converged)
+        used += spent
+    return Enclosure(results["low"][0], results["bar"][0], used,
+                     results["low"][1] and results["bar"][1])
