@@ -3,7 +3,8 @@
 1. C(q, qdot) from M by Christoffel symbols equals the printed C.
 2. Mdot - 2C is skew-symmetric (Property 1).
 3. Omega = d(M x + C y)/d theta equals the printed Omega (Property 2).
-4. k_mbar = 2.6300 and k_mlow = 0.07889 over the paper's box (Property 3).
+4. k_mbar = 2.6300 and k_mlow = 0.07889 over the paper's box (Property 3), attained, and
+   proven bounds enclosing them.
 
 Exits 1 if any check fails. Run: python derivations/two_link.py
 """
@@ -50,9 +51,12 @@ def main() -> int:
     print(f"k_mbar = {bounds.k_m_bar:.4f} at {bounds.argmax}")
     print(f"k_mlow = {bounds.k_m_low:.5f} at {bounds.argmin}")
     ok &= round(bounds.k_m_bar, 4) == 2.6300 and round(bounds.k_m_low, 5) == 0.07889
+    print(f"proven: k_mbar <= {bounds.k_m_bar_proven:.6f}, k_mlow >= {bounds.k_m_low_proven:.6f} "
+          f"(relative gaps {bounds.gap_bar:.1e}, {bounds.gap_low:.1e}; {bounds.cells} cells)")
+    ok &= bounds.rigorous and bounds.k_m_low_proven <= bounds.k_m_low and bounds.k_m_bar_proven >= bounds.k_m_bar
     rho = rho_bound(m)
     print(f"rho (Property 2, spectral norm) = {rho.rho:.4f} (degree-1 part {rho.linear_part:.4f}, "
-          f"degree-2 part {rho.quadratic_part:.4f}); the paper prints 4.24")
+          f"degree-2 part {rho.quadratic_part:.4f}; {rho.method}); the paper prints 4.24")
     print("ALL CHECKS PASS" if ok else "SOME CHECK FAILED")
     return 0 if ok else 1
 

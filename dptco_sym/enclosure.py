@@ -77,6 +77,15 @@ def interval_eval(expr: sp.Expr, env: dict):
     raise NotEnclosable(f"no interval extension for {expr.func.__name__}")
 
 
+def _exact(c) -> Fraction:
+    """A SymPy number as an exact fraction (rationals, and floats of at most double precision)."""
+    if c.is_Rational:
+        return Fraction(int(c.p), int(c.q))
+    if c.is_Float and c._prec <= 53:
+        return Fraction(float(c))
+    raise NotEnclosable(f"coefficient {c} is not an exact number")
+
+
 def _lo(x) -> float:
     return math.nextafter(float(mpmath.mpf(x._mpi_[0])), -math.inf)
 
@@ -136,6 +145,85 @@ class _Cells:
     def __init__(self, coeffs, qsyms, n):
         self.coeffs, self.qsyms, self.n = coeffs, qsyms, n
         self.memo: dict = {}
+        self.phi_memo: dict = {}
+        self.vertex_memo: dict = {}
+        # M = sum_t phi_t(q) sum_k theta_k C[t][k], phi_t the distinct q-monomials, C exact
+        monomials: dict = {}
+        try:
+            for k, Mk in enumerate(coeffs):
+                for i in range(n):
+                    for j in range(n):
+                        for term, c in sp.expand(Mk[i][j]).as_coefficients_dict().items():
+                            if c == 0:
+                                continue
+                            slot = monomials.setdefault(term, [[[Fraction(0)] * n for _ in range(n)] for _ in coeffs])
+                            slot[k][i][j] += _exact(c)
+        except NotEnclosable:
+            monomials = {}  # only the Weyl bound then
+        self.phis = list(monomials)
+        self.C = [monomials[t] for t in self.phis]
+
+    def _phi(self, cell):
+        if cell not in self.phi_memo:
+            env = {s: iv.mpf([a, b]) for s, (a, b) in zip(self.qsyms, cell)}
+            self.phi_memo[cell] = [interval_eval(t, env) for t in self.phis]
+        return self.phi_memo[cell]
+
+    def _vertex(self, theta):
+        """C_t(theta) = sum_k theta_k C[t][k], exact."""
+        if theta not in self.vertex_memo:
+            th = [Fraction(float(x)) for x in theta]
+            n = self.n
+            self.vertex_memo[theta] = [[[sum((th[k] * Ct[k][i][j] for k in range(len(th)) if Ct[k][i][j]),
+                                             Fraction(0)) for j in range(n)] for i in range(n)] for Ct in self.C]
+        return self.vertex_memo[theta]
+
+    def lower_eigenbasis(self, cell, theta) -> float:
+        """A proven lower bound of lambda_min(M) over the cell, second order in the cell size.
+
+        With V the eigenvectors of M at the cell's midpoint (floats), B(q) = V' M(q) V =
+        sum_t phi_t(q) V' C_t V is enclosed with the correlations between entries kept (each
+        monomial once), then Gershgorin's discs of D^-1 B D, D = diag(1, s, ..., s) (a
+        similarity), bound lambda_min(B); Ostrowski's theorem, lambda_k(V'MV) = t_k lambda_k(M)
+        with t_k in [lambda_min(V'V), lambda_max(V'V)], carries the bound to M.
+        """
+        n = self.n
+        phis = self._phi(cell)
+        Cs = self._vertex(theta)
+        mids = [0.5 * (_lo(f) + _hi(f)) for f in phis]
+        A = sum((m * np.array(Ct, dtype=float) for m, Ct in zip(mids, Cs)), np.zeros((n, n)))
+        if not np.all(np.isfinite(A)):
+            return -math.inf
+        _, V = np.linalg.eigh(A)
+        Vf = [[Fraction(float(V[i, j])) for j in range(n)] for i in range(n)]
+        VtV = [[sum((Vf[k][i] * Vf[k][j] for k in range(n)), Fraction(0)) for j in range(n)] for i in range(n)]
+        B = [[iv.mpf(0) for _ in range(n)] for _ in range(n)]
+        for f, Ct in zip(phis, Cs):
+            CV = [[sum((Ct[i][k] * Vf[k][j] for k in range(n) if Ct[i][k]), Fraction(0)) for j in range(n)]
+                  for i in range(n)]
+            for i in range(n):
+                for j in range(i, n):
+                    g = sum((Vf[k][i] * CV[k][j] for k in range(n)), Fraction(0))
+                    if g:
+                        gi = iv.mpf([math.nextafter(float(g), -math.inf), math.nextafter(float(g), math.inf)])
+                        B[i][j] = B[i][j] + f * gi
+        lo_diag = [Fraction(_lo(B[i][i])) for i in range(n)]
+        absb = [[Fraction(max(abs(_lo(B[min(i, j)][max(i, j)])), abs(_hi(B[min(i, j)][max(i, j)]))))
+                 for j in range(n)] for i in range(n)]
+        best = None
+        for s in (1, Fraction(1, 3), Fraction(1, 10), Fraction(1, 30), Fraction(1, 100), Fraction(1, 300),
+                  Fraction(1, 1000), Fraction(1, 3000), Fraction(1, 10000)):
+            d = [Fraction(1)] + [s] * (n - 1)
+            disc = min(lo_diag[i] - sum(absb[i][j] * d[j] / d[i] for j in range(n) if j != i) for i in range(n))
+            best = disc if best is None else max(best, disc)
+        # lambda_min(M) >= lambda_min(B) / lambda_max(V'V) if positive, else / lambda_min(V'V) (Gershgorin, exact)
+        if best > 0:
+            scale = max(sum(abs(x) for x in row) for row in VtV)
+        else:
+            scale = min(VtV[i][i] - sum(abs(VtV[i][j]) for j in range(n) if j != i) for i in range(n))
+            if scale <= 0:
+                return -math.inf
+        return math.nextafter(float(best / scale), -math.inf)
 
     def entries(self, cell):
         if cell not in self.memo:
@@ -166,7 +254,10 @@ class _Cells:
         row = max(_hi(sum((iv.mpf(float(r)) for r in R[i]), iv.mpf(0))) for i in range(n))
         rad = min(fro, row)
         lo, hi = proven_extreme_eigenvalues(A)
-        return math.nextafter(lo - rad, -math.inf), math.nextafter(hi + rad, math.inf)
+        lower = math.nextafter(lo - rad, -math.inf)
+        if self.phis:
+            lower = max(lower, self.lower_eigenbasis(cell, theta))
+        return lower, math.nextafter(hi + rad, math.inf)
 
 
 def _split(cell):
@@ -187,6 +278,11 @@ def enclose_eigenvalues(M: sp.Matrix, theta_syms, q_syms, q_box, vertices, attai
     (the coordinates ``q_syms``; others must not appear) and the theta vertices."""
     n = M.shape[0]
     coeffs = [[[sp.expand(M[i, j].diff(th)) for j in range(n)] for i in range(n)] for th in theta_syms]
+    for i in range(n):  # the vertex argument needs M = sum_k theta_k M_k(q) exactly
+        for j in range(n):
+            rest = sp.expand(M[i, j] - sum(th * c[i][j] for th, c in zip(theta_syms, coeffs)))
+            if rest != 0 and sp.simplify(rest) != 0:
+                raise NotEnclosable(f"M[{i}][{j}] is not shown linear in theta")
     cells = _Cells(coeffs, list(q_syms), n)
     root = tuple((float(a), float(b)) for a, b in q_box)
     counter = itertools.count()

@@ -190,3 +190,30 @@ def test_interval_evaluation_encloses_samples():
 def test_rho_is_labelled_validated():
     r = rho_bound(two_link(), samples=500)
     assert not r.rigorous and r.method == "validated (sampled)"
+
+
+def test_cell_bounds_are_valid_against_dense_sampling():
+    """Both cell bounds (Weyl and eigenbasis-Gershgorin) against lambda_min/lambda_max sampled in small cells."""
+    from dptco_sym.enclosure import _Cells
+
+    q2, q3 = sp.symbols("q2 q3", real=True)
+    a, b, c = sp.symbols("a b c", real=True)
+    M = sp.Matrix([[a + b * sp.cos(q2), c * sp.cos(q2), 0], [c * sp.cos(q2), a, c * sp.sin(q3)],
+                   [0, c * sp.sin(q3), a + b * sp.cos(q2 + q3) ** 2]])
+    coeffs = [[[sp.expand(M[i, j].diff(t)) for j in range(3)] for i in range(3)] for t in (a, b, c)]
+    cells = _Cells(coeffs, [q2, q3], 3)
+    f = sp.lambdify([q2, q3, a, b, c], M, "numpy")
+    for _ in range(12):
+        theta = (float(rng.uniform(1.0, 2.0)), float(rng.uniform(0.1, 0.9)), float(rng.uniform(0.1, 0.9)))
+        centre = rng.uniform(-3.0, 3.0, 2)
+        h = 10 ** rng.uniform(-3, -0.5)
+        cell = tuple((float(x - h), float(x + h)) for x in centre)
+        lower, upper = cells.bounds(cell, theta)
+        eig_lower = cells.lower_eigenbasis(cell, theta)
+        qs = rng.uniform([c0 for c0, _ in cell], [c1 for _, c1 in cell], size=(400, 2))
+        qs = np.vstack([qs, [[x0, y0] for x0 in cell[0] for y0 in cell[1]]])
+        lam = np.array([np.linalg.eigvalsh(np.array(f(x, y, *theta), dtype=float))[[0, -1]] for x, y in qs])
+        assert eig_lower <= lam[:, 0].min() and lower <= lam[:, 0].min() and upper >= lam[:, 1].max()
+        assert lower >= eig_lower
+        if h < 1e-2:  # second order in the cell size: tight for small cells
+            assert lam[:, 0].min() - eig_lower < 1e-3 * lam[:, 0].min()
