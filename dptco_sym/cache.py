@@ -121,7 +121,7 @@ def _source_digest() -> str:
     """SHA-256 of the modules whose code produces cached results."""
     here = Path(__file__).resolve().parent
     h = hashlib.sha256()
-    for name in ("model.py", "export.py", "expr.py", "cache.py"):
+    for name in ("model.py", "planar.py", "export.py", "expr.py", "cache.py"):
         h.update((here / name).read_bytes())
     return h.hexdigest()
 

@@ -17,16 +17,16 @@ parameters so that the regressor is linear in them.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
 from functools import cached_property
 
 import numpy as np
 import sympy as sp
 
-from .cache import (CacheFormatError, cache_key, matrix_from_srepr, matrix_to_srepr, parse_srepr, progress,
+from .cache import (CacheFormatError, cache_key, matrix_from_srepr, matrix_to_srepr, progress,
                     resolve_cache)
 from .errors import ModelError
 from .expr import ExpressionError, parse_expression, symbols_vector
+from .planar import PlanarArmDerivation, load_regrouping, regroup_planar_arm
 
 _RNG_SEED = 20240521
 
@@ -280,7 +280,7 @@ class ELModel:
     def periodic_coordinates(self) -> list[bool]:
         """Whether M is 2 pi-periodic in each coordinate (then q ranges over [-pi, pi])."""
         out = []
-        for k, qk in enumerate(self.q):
+        for qk in self.q:
             if qk not in self.M.free_symbols:
                 out.append(True)
                 continue
@@ -312,59 +312,6 @@ def two_link() -> ELModel:
     return ELModel("two_link", [q1, q2], [p1, p2, p3], M, C)
 
 
-@dataclass(frozen=True)
-class PlanarArmDerivation:
-    """The regrouping of a planar arm: standard parameters phi, base parameters beta = R phi."""
-
-    standard: tuple[str, ...]
-    base: tuple[str, ...]
-    R: tuple[tuple[sp.Expr, ...], ...]
-    lengths: tuple[sp.Rational, ...]
-
-    def base_values(self, mass, com, inertia) -> tuple[float, ...]:
-        """beta from physical link data (the lengths are fixed by the model)."""
-        n = len(mass)
-        phi = {}
-        for i in range(n):
-            phi[f"J{i + 1}"] = inertia[i] + mass[i] * com[i] ** 2
-            phi[f"h{i + 1}"] = mass[i] * com[i]
-            phi[f"m{i + 1}"] = mass[i]
-        vec = np.array([phi[s] for s in self.standard], dtype=float)
-        return tuple(float(np.dot(np.array(row, dtype=float), vec)) for row in self.R)
-
-
-def planar_arm_standard_mass_matrix(lengths, simplify: bool = True
-                                    ) -> tuple[list[sp.Symbol], list[sp.Symbol], sp.Matrix]:
-    """M(q) of a planar n-link revolute arm from its kinetic energy.
-
-    Per link i: mass m_i, first moment h_i = m_i c_i, second moment about its joint
-    J_i = I_i + m_i c_i^2. With phi_i = q_1 + ... + q_i, joint origin p_i and
-    e_i = (cos phi_i, sin phi_i), the kinetic energy is
-    ``T_i = m_i |p_i'|^2 / 2 + h_i phi_i' (p_i' . e_i^perp) + J_i phi_i'^2 / 2``.
-    """
-    n = len(lengths)
-    q = symbols_vector([f"q{i + 1}" for i in range(n)])
-    qd = symbols_vector([f"q{i + 1}_dot" for i in range(n)])
-    J = symbols_vector([f"J{i + 1}" for i in range(n)])
-    h = symbols_vector([f"h{i + 1}" for i in range(n)])
-    m = symbols_vector([f"m{i + 1}" for i in range(n)])
-    phis = [sum(q[: i + 1]) for i in range(n)]
-    phids = [sum(qd[: i + 1]) for i in range(n)]
-    vx, vy = sp.Integer(0), sp.Integer(0)
-    T = 0
-    for i in range(n):
-        perp = (-sp.sin(phis[i]), sp.cos(phis[i]))
-        T += m[i] * (vx**2 + vy**2) / 2 + h[i] * phids[i] * (vx * perp[0] + vy * perp[1]) \
-            + J[i] * phids[i] ** 2 / 2
-        vx += -lengths[i] * sp.sin(phis[i]) * phids[i]
-        vy += lengths[i] * sp.cos(phis[i]) * phids[i]
-    if not simplify:  # the same M, unsimplified (cheap; used to check a cached regrouping)
-        return q, J + h + m, sp.Matrix(n, n, lambda a, b: sp.diff(T, qd[a], qd[b]))
-    T = sp.expand(T)
-    M = sp.Matrix(n, n, lambda a, b: sp.simplify(sp.diff(T, qd[a], qd[b])))
-    return q, J + h + m, M
-
-
 def planar_arm(lengths, name: str | None = None, cache=True) -> tuple[ELModel, PlanarArmDerivation]:
     """A planar n-link arm (n = 2..4) with its parameters regrouped into base parameters.
 
@@ -384,9 +331,9 @@ def planar_arm(lengths, name: str | None = None, cache=True) -> tuple[ELModel, P
     L = tuple(sp.nsimplify(float(length), rational=True) for length in lengths)
     store = resolve_cache(cache)
     key = cache_key("planar_arm", {"lengths": [str(x) for x in L]})
-    regrouped = _load_regrouping(store.load(key), L) if store is not None else None
+    regrouped = load_regrouping(store.load(key), L) if store is not None else None
     if regrouped is None:
-        regrouped = _regroup_planar_arm(L)
+        regrouped = regroup_planar_arm(L)
         if store is not None:
             q, phi, base_names, R, M_base = regrouped
             store.store(key, {"R": [[sp.srepr(e) for e in row] for row in R], "base": base_names,
@@ -399,80 +346,6 @@ def planar_arm(lengths, name: str | None = None, cache=True) -> tuple[ELModel, P
                         for j in range(len(base_names))),))
     deriv = PlanarArmDerivation(tuple(s.name for s in phi), tuple(base_names), tuple(R), L)
     return model, deriv
-
-
-def _regroup_planar_arm(L):
-    """The regrouping of :func:`planar_arm`: q, phi, base names, R and M(q, beta)."""
-    n = len(L)
-    q, phi, M = planar_arm_standard_mass_matrix(L)
-    rows = []
-    for a in range(n):
-        for b in range(a, n):
-            coeffs = {}
-            for k, ph in enumerate(phi):
-                g = sp.expand(sp.expand_trig(sp.diff(M[a, b], ph)))
-                for term, c in g.as_coefficients_dict().items():
-                    coeffs.setdefault(term, [0] * len(phi))[k] += c
-            rows.extend(coeffs.values())
-    K = sp.Matrix(rows)
-    Rref, pivots = K.rref()
-    R = [tuple(Rref.row(r)) for r in range(len(pivots))]
-    base_names = [f"{phi[j].name}R" for j in pivots]
-    beta = symbols_vector(base_names)
-    # M as a function of beta: M = sum_j beta_j dM/dphi_pivot(j)
-    M_base = sp.zeros(n, n)
-    for j, piv in enumerate(pivots):
-        M_base += beta[j] * M.diff(phi[piv])
-    M_base = M_base.applyfunc(sp.simplify)
-    return q, phi, base_names, R, M_base
-
-
-def _load_regrouping(data: dict | None, lengths):
-    """A cached regrouping, or None on a miss (absent, malformed, or not reproducing M)."""
-    if data is None:
-        return None
-    n = len(lengths)
-    q = symbols_vector([f"q{i + 1}" for i in range(n)])
-    phi = symbols_vector([f"{c}{i + 1}" for c in "Jhm" for i in range(n)])
-    base = data.get("base")
-    if not isinstance(base, list) or not all(isinstance(b, str) and b[:-1] in {s.name for s in phi}
-                                             and b.endswith("R") for b in base):
-        return None
-    table = {s.name: s for s in q + symbols_vector(base)}
-    try:
-        R = [tuple(parse_srepr(e, {}) for e in row) for row in data.get("R", [])]
-        M_base = matrix_from_srepr(data.get("M"), table, (n, n))
-    except (CacheFormatError, TypeError):
-        return None
-    if len(R) != len(base) or any(len(row) != len(phi) or not all(e.is_Rational for e in row) for row in R):
-        return None
-    if not _regrouping_reproduces(lengths, q, phi, base, R, M_base):
-        return None
-    return q, phi, base, R, M_base
-
-
-def _regrouping_reproduces(lengths, q, phi, base, R, M_base, points: int = 2) -> bool:
-    """Numeric check (CasADi) that M(q, beta = R phi) is the kinetic-energy M(q, phi)."""
-    import casadi as ca
-
-    from .expr import matrix_to_casadi
-
-    _, _, M_phi = planar_arm_standard_mass_matrix(lengths, simplify=False)
-    qs, ps = ca.SX.sym("q", len(q)), ca.SX.sym("phi", len(phi))
-    mp = dict(zip(q, ca.vertsplit(qs))) | dict(zip(phi, ca.vertsplit(ps)))
-    try:
-        beta = [sum((float(r) * mp[ph] for r, ph in zip(row, phi) if r != 0), ca.SX(0)) for row in R]
-        mp_base = dict(zip(q, ca.vertsplit(qs))) | dict(zip(symbols_vector(base), beta))
-        f = ca.Function("regroup", [qs, ps], [matrix_to_casadi(M_base, mp_base) - matrix_to_casadi(M_phi, mp),
-                                              matrix_to_casadi(M_phi, mp)])
-    except Exception:  # noqa: BLE001 - anything the translator refuses is a miss
-        return False
-    rng = np.random.default_rng(_RNG_SEED)
-    for _ in range(points):
-        d, ref = (np.asarray(v) for v in f(rng.uniform(-2.0, 2.0, len(q)), rng.uniform(0.1, 2.0, len(phi))))
-        if not np.all(np.abs(d) <= 1e-10 * (1 + np.abs(ref).max())):
-            return False
-    return True
 
 
 def build_model(spec) -> tuple[ELModel, tuple[tuple[float, ...], ...] | None]:

@@ -171,8 +171,8 @@ def test_planar_arm_regrouping_is_cached_and_checked(tmp_path, monkeypatch):
 
     store = DerivationCache(tmp_path)
     calls = []
-    original = model_mod._regroup_planar_arm
-    monkeypatch.setattr(model_mod, "_regroup_planar_arm", lambda L: calls.append(L) or original(L))
+    original = model_mod.regroup_planar_arm
+    monkeypatch.setattr(model_mod, "regroup_planar_arm", lambda L: calls.append(L) or original(L))
     first, d1 = model_mod.planar_arm([1.0, 0.8], cache=store)
     second, d2 = model_mod.planar_arm([1.0, 0.8], cache=store)
     assert len(calls) == 1 and second.M == first.M and d2 == d1 and second.Omega == first.Omega
