@@ -186,3 +186,31 @@ def test_planar_arm_regrouping_is_cached_and_checked(tmp_path, monkeypatch):
     key.write_text(json.dumps(doc))
     third, _ = model_mod.planar_arm([1.0, 0.8], cache=store)
     assert len(calls) == 3 and third.M == first.M
+
+
+def _expressions():
+    from hypothesis import strategies as st
+
+    x, y = sp.symbols("x y", real=True)
+    leaves = st.one_of(st.sampled_from([x, y, sp.pi, sp.E]), st.integers(-10**6, 10**6).map(sp.Integer),
+                       st.tuples(st.integers(-99, 99), st.integers(1, 99)).map(lambda t: sp.Rational(*t)),
+                       st.floats(-1e6, 1e6, allow_nan=False).map(sp.Float))
+    unary = st.sampled_from([sp.sin, sp.cos, sp.exp, sp.tan])
+    return st.recursive(leaves, lambda kids: st.one_of(
+        st.tuples(kids, kids).map(lambda t: t[0] + t[1]), st.tuples(kids, kids).map(lambda t: t[0] * t[1]),
+        st.tuples(kids, st.integers(-3, 3)).map(lambda t: t[0] ** t[1]),
+        st.tuples(unary, kids).map(lambda t: t[0](t[1]))), max_leaves=12)
+
+
+def test_srepr_round_trip_property():
+    from hypothesis import assume, given, settings
+
+    x, y = sp.symbols("x y", real=True)
+
+    @settings(max_examples=150, deadline=None)
+    @given(_expressions())
+    def check(e):
+        assume(not e.has(sp.zoo, sp.nan, sp.oo, -sp.oo, sp.I))  # not model expressions
+        assert parse_srepr(sp.srepr(e), {"x": x, "y": y}) == e
+
+    check()

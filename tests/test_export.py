@@ -49,10 +49,10 @@ def test_paper_regressor_json_matches_printed_omega():
                                    paper_printed_omega(q, qd, x, y), rtol=1e-13, atol=1e-13)
 
 
-def polar_M_C(q, qd, I, m):
+def polar_M_C(q, qd, inertia, m):
     """Hand derivation: M = diag(I + m r^2, m); Christoffel C = [[m r rdot, m r thdot], [-m r thdot, 0]]."""
     r = q[1]
-    M = np.array([[I + m * r**2, 0.0], [0.0, m]])
+    M = np.array([[inertia + m * r**2, 0.0], [0.0, m]])
     C = np.array([[m * r * qd[1], m * r * qd[0]], [-m * r * qd[0], 0.0]])
     return M, C
 
@@ -65,9 +65,9 @@ def test_polar_arm_python_export_satisfies_property_2():
     assert ns["PARAMETERS"] == ["I", "m"]
     for _ in range(25):
         q, qd, x1, x2 = (rng.uniform(-2, 2, 2) for _ in range(4))
-        I, m = rng.uniform(0.1, 2.0, 2)
-        M, C = polar_M_C(q, qd, I, m)
-        np.testing.assert_allclose(ns["regressor"](q, qd, x1, x2) @ np.array([I, m]), M @ x1 + C @ x2,
+        inertia, m = rng.uniform(0.1, 2.0, 2)
+        M, C = polar_M_C(q, qd, inertia, m)
+        np.testing.assert_allclose(ns["regressor"](q, qd, x1, x2) @ np.array([inertia, m]), M @ x1 + C @ x2,
                                    rtol=1e-12, atol=1e-12)
 
 
@@ -87,9 +87,9 @@ def test_polar_arm_c_export_compiles_and_agrees(tmp_path):
         q, qd, x1, x2 = (rng.uniform(-2, 2, 2) for _ in range(4))
         out = np.zeros(4)
         so.dptco_regressor(*(np.ascontiguousarray(a).ctypes.data_as(dp) for a in (q, qd, x1, x2, out)))
-        I, m = rng.uniform(0.1, 2.0, 2)
-        M, C = polar_M_C(q, qd, I, m)
-        np.testing.assert_allclose(out.reshape(2, 2) @ np.array([I, m]), M @ x1 + C @ x2, rtol=1e-12, atol=1e-12)
+        inertia, m = rng.uniform(0.1, 2.0, 2)
+        M, C = polar_M_C(q, qd, inertia, m)
+        np.testing.assert_allclose(out.reshape(2, 2) @ np.array([inertia, m]), M @ x1 + C @ x2, rtol=1e-12, atol=1e-12)
 
 
 def test_latex_and_casadi_exports():

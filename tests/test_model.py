@@ -85,7 +85,10 @@ def newton_euler_planar(q, qd, qdd, mass, length, com, inertia):
         acc_c[i] = acc_o[i] + com[i] * (a[i] * ep[i] - w[i] ** 2 * e[i])
         if i + 1 < n:
             acc_o[i + 1] = acc_o[i] + length[i] * (a[i] * ep[i] - w[i] ** 2 * e[i])
-    cross = lambda u, v: u[0] * v[1] - u[1] * v[0]
+
+    def cross(u, v):
+        return u[0] * v[1] - u[1] * v[0]
+
     f_next, n_next = np.zeros(2), 0.0
     tau = np.zeros(n)
     for i in reversed(range(n)):
