@@ -167,8 +167,9 @@ def k2_star_exact(k1, k2, k_m_bar) -> np.ndarray:
 
 
 def _proven_or_none(bounds, name: str):
-    vals = [getattr(b, name, None) for b in bounds]
-    if any(v is None for v in vals):
+    """Per-agent proven Property 3 bounds, or None unless every agent has a rigorous, positive one."""
+    vals = [getattr(b, name, None) if getattr(b, "rigorous", False) else None for b in bounds]
+    if any(v is None or not np.isfinite(v) or v <= 0 for v in vals):
         return None
     return np.array(vals, dtype=float)
 
