@@ -1,19 +1,25 @@
-"""Batched simulations through any ``concurrent.futures.Executor``.
+"""Batched simulations on local processes, any ``concurrent.futures.Executor``, or a Dask cluster.
 
 Each run is a variation of one scenario: initial positions, a draw of theta inside
-theta_bounds, or a common factor on the gains. Local processes are the default; any
-Executor can be passed instead (a Dask distributed ``Client`` is one, so the same code runs on
-a cluster: ``run_batch(runs, executor=Client(...))``; Dask stays an optional extra).
+theta_bounds, or a common factor on the gains. Local processes are the default; pass
+``executor=`` a ``concurrent.futures.Executor`` (threads, processes, ``client.get_executor()``)
+or a ``dask.distributed.Client`` to run on a cluster. Dask stays an optional extra
+(``pip install "dptco_sym[dask]"``).
 
 Results are appended to ``results.jsonl`` as they arrive, so an interrupted batch keeps what
-it finished; a failed run is recorded with its reason and does not sink the batch.
+it finished; a failed run is recorded with its reason and does not sink the batch. Every record
+carries what was varied (``varied``: the drawn ``theta``, the initial positions ``y`` or the
+``gain_scale``) together with the method and settings, so :func:`run_from_record` rebuilds the
+exact run from the base scenario and the record alone.
 """
 from __future__ import annotations
 
+import concurrent.futures
 import copy
 import os
+import sys
 import time
-from concurrent.futures import Executor, ProcessPoolExecutor, as_completed
+from concurrent.futures import Executor, ProcessPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -26,7 +32,11 @@ VARIATIONS = ("initial", "theta", "gains", "none")
 
 @dataclass(frozen=True)
 class BatchRun:
-    """One run: the scenario document with overrides (all plain data, so it pickles)."""
+    """One run: the scenario document with overrides (all plain data, so it pickles).
+
+    ``varied`` names what differs from the base scenario: ``{"y": rows}`` (initial positions),
+    ``{"theta": rows}`` (true parameters) or ``{"gain_scale": factor}``.
+    """
 
     index: int
     scenario: dict
@@ -34,6 +44,23 @@ class BatchRun:
     method: str = "scaled"
     gain_scale: float = 1.0
     settings: dict = field(default_factory=dict)
+    varied: dict = field(default_factory=dict)
+
+    def record(self) -> dict:
+        """The part of a results.jsonl record that identifies the run (enough to replay it)."""
+        return {"index": self.index, "label": self.label, "method": self.method, "gain_scale": self.gain_scale,
+                "settings": dict(self.settings), "varied": copy.deepcopy(self.varied)}
+
+
+def _apply(doc: dict, varied: dict) -> dict:
+    """``doc`` with the varied entries written in (the inverse of what :func:`make_runs` draws)."""
+    doc = copy.deepcopy(doc)
+    if "y" in varied:
+        doc["initial"]["y"] = copy.deepcopy(varied["y"])
+        doc["initial"].pop("varpi", None)       # zero initial tracking error at the new positions
+    if "theta" in varied:
+        doc["model"]["theta"] = copy.deepcopy(varied["theta"])
+    return doc
 
 
 def make_runs(scenario: dict, n_runs: int, vary: str = "initial", seed: int = 0, spread: float = 1.0,
@@ -50,32 +77,48 @@ def make_runs(scenario: dict, n_runs: int, vary: str = "initial", seed: int = 0,
     runs = []
     N = scenario["network"]["n_agents"]
     for k in range(n_runs):
-        doc = copy.deepcopy(scenario)
-        scale, label = 1.0, vary
+        scale, label, varied = 1.0, vary, {}
         if vary == "initial":
-            y = np.array(doc["initial"]["y"], dtype=float)
-            doc["initial"]["y"] = (y + rng.uniform(-spread, spread, size=y.shape)).tolist()
-            doc["initial"].pop("varpi", None)
+            y = np.array(scenario["initial"]["y"], dtype=float)
+            if y.ndim == 1:
+                y = np.repeat(y[None], N, axis=0)
+            varied = {"y": (y + rng.uniform(-spread, spread, size=y.shape)).tolist()}
         elif vary == "theta":
-            box = np.array(doc["model"]["theta_bounds"], dtype=float)
+            box = np.array(scenario["model"]["theta_bounds"], dtype=float)
             boxes = box if box.ndim == 3 else np.repeat(box[None], N, axis=0)
-            doc["model"]["theta"] = rng.uniform(boxes[..., 0], boxes[..., 1]).tolist()
+            varied = {"theta": rng.uniform(boxes[..., 0], boxes[..., 1]).tolist()}
         elif vary == "gains":
             scale = float(10 ** rng.uniform(-spread, spread))
             label = f"gains x {scale:.3g}"
-        runs.append(BatchRun(k, doc, label, method, scale, dict(settings or {})))
+            varied = {"gain_scale": scale}
+        runs.append(BatchRun(k, _apply(scenario, varied), label, method, scale, dict(settings or {}), varied))
     return runs
 
 
+def run_from_record(scenario: dict, record: dict) -> BatchRun:
+    """Rebuild the run of one results.jsonl ``record`` from the base scenario document.
+
+    >>> from dptco_sym.scenario import builtin_scenario_path, load_scenario
+    >>> base = load_scenario(builtin_scenario_path()).raw
+    >>> run = make_runs(base, 3, vary="theta", seed=4)[2]
+    >>> run_from_record(base, run.record()) == run
+    True
+    """
+    varied = record.get("varied") or {}
+    scale = float(varied.get("gain_scale", record.get("gain_scale", 1.0)))
+    return BatchRun(int(record["index"]), _apply(scenario, varied), record.get("label", ""),
+                    record.get("method", "scaled"), scale, dict(record.get("settings") or {}), copy.deepcopy(varied))
+
+
 def run_one(run: BatchRun) -> dict:
-    """Worker: parse, build, simulate; returns the summary (never raises)."""
+    """Worker: parse, build, simulate; returns the record with the summary (never raises)."""
     t0 = time.perf_counter()
     from .errors import ComputationError, ScenarioError
     from .scenario import parse_scenario
     from .simulate import SimulationSettings, simulate
     from .system import build_system
 
-    doc = {"index": run.index, "label": run.label, "gain_scale": run.gain_scale, "pid": os.getpid()}
+    doc = {**run.record(), "pid": os.getpid()}
     try:
         sc = parse_scenario(run.scenario, f"<batch run {run.index}>")
         system = build_system(sc)
@@ -95,6 +138,8 @@ def run_one(run: BatchRun) -> dict:
 
 @dataclass(frozen=True)
 class BatchResult:
+    """Records sorted by run index, the batch's wall time and counts."""
+
     results: list
     wall_s: float
     n_ok: int
@@ -102,13 +147,36 @@ class BatchResult:
     out: str | None
 
 
-def run_batch(runs: list[BatchRun], executor: Executor | None = None, workers: int | None = None,
+def _is_dask_client(executor) -> bool:
+    return type(executor).__module__.split(".")[0] == "distributed" and hasattr(executor, "gather") \
+        and not isinstance(executor, Executor)
+
+
+def _submit_all(executor, runs):
+    """(futures -> runs, iterator over completed futures, cancel function) for either executor kind."""
+    if _is_dask_client(executor):
+        from distributed import as_completed as dask_as_completed
+
+        futures = {executor.submit(run_one, r, pure=False): r for r in runs}   # pure=False: no deduplication
+        return futures, dask_as_completed(list(futures)), lambda fs: executor.cancel(list(fs))
+    futures = {executor.submit(run_one, r): r for r in runs}
+    return futures, concurrent.futures.as_completed(futures), lambda fs: [f.cancel() for f in fs]
+
+
+def run_batch(runs: list[BatchRun], executor=None, workers: int | None = None,
               out: str | Path | None = None, progress: bool = True) -> BatchResult:
-    """Run every ``BatchRun``; results stream to ``out/results.jsonl`` in completion order."""
+    """Run every ``BatchRun``; records stream to ``out/results.jsonl`` in completion order.
+
+    ``executor``: ``None`` (a local process pool of ``workers`` processes, default all cores), any
+    ``concurrent.futures.Executor``, or a ``dask.distributed.Client``.
+    """
     t0 = time.perf_counter()
     own = executor is None
     if own:
         executor = ProcessPoolExecutor(max_workers=workers or os.cpu_count())
+    elif not (isinstance(executor, Executor) or _is_dask_client(executor)):
+        raise TypeError("executor must be a concurrent.futures.Executor or a dask.distributed.Client, "
+                        f"got {type(executor).__name__}")
     sink = None
     if out is not None:
         out = Path(out)
@@ -117,25 +185,32 @@ def run_batch(runs: list[BatchRun], executor: Executor | None = None, workers: i
     bar = None
     if progress:
         from tqdm import tqdm
-        import sys
 
         bar = tqdm(total=len(runs), desc="batch", unit="run", file=sys.stderr)
     results = []
+    futures: dict = {}
     try:
-        futures = {executor.submit(run_one, r): r for r in runs}
-        for fut in as_completed(futures):
-            try:
-                doc = fut.result()
-            except Exception as exc:  # the executor itself lost the task (e.g. a killed worker)
-                r = futures[fut]
-                doc = {"index": r.index, "label": r.label, "ok": False, "error": f"executor: {exc}", "summary": None}
-            results.append(doc)
-            if sink:
-                sink.write(dumps(doc, indent=None) + "\n")
-                sink.flush()
-            if bar:
-                bar.update()
-                bar.set_postfix(failed=sum(not d["ok"] for d in results))
+        futures, completed, cancel = _submit_all(executor, runs)
+        pending = set(futures)
+        try:
+            for fut in completed:
+                pending.discard(fut)
+                try:
+                    doc = fut.result()
+                except Exception as exc:  # the executor itself lost the task (e.g. a killed worker)
+                    r = futures[fut]
+                    doc = {**r.record(), "ok": False, "error": f"executor: {type(exc).__name__}: {exc}",
+                           "summary": None}
+                results.append(doc)
+                if sink:
+                    sink.write(dumps(doc, indent=None) + "\n")
+                    sink.flush()
+                if bar:
+                    bar.update()
+                    bar.set_postfix(failed=sum(not d["ok"] for d in results))
+        finally:
+            if pending:
+                cancel(pending)
     finally:
         if bar:
             bar.close()

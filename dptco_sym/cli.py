@@ -1,7 +1,8 @@
-"""The ``dptco`` command line (CONTRACT.md section 2): argument parsing and printing only.
+"""The ``dptco`` command line: argument parsing and printing only (reference: docs/cli.md).
 
-Exit codes: 0 success, 2 bad input (message on stderr naming file and key),
-1 failed computation (readable reason; partial results kept).
+Exit codes: 0 success, 1 failed computation (readable reason; partial results kept),
+2 bad input (one line on stderr naming the file or flag, the key, what was expected),
+3 negative verdict of ``verify --strict`` or ``certify --strict``.
 """
 from __future__ import annotations
 
@@ -10,7 +11,10 @@ import json
 import sys
 from pathlib import Path
 
+from . import __version__
 from .errors import ComputationError, ModelError, ScenarioError
+
+EXIT_NOT_CERTIFIED = 3  #: verify/certify --strict: the verdict is negative
 
 
 def _load(path: str):
@@ -59,7 +63,7 @@ def cmd_verify(args) -> int:
     else:
         print(f"Scenario {system.scenario.name} ({system.scenario.path})")
         print(format_table(v))
-    return 0
+    return EXIT_NOT_CERTIFIED if args.strict and not v.certified else 0
 
 
 def cmd_design(args) -> int:
@@ -98,15 +102,32 @@ def cmd_design(args) -> int:
 
 
 def write_designed_scenario(sc, result, out: str) -> None:
-    """The scenario file with its [gains] replaced by the designed ones."""
-    import tomli_w
+    """Copy the scenario file to ``out`` with only the values of its ``[gains]`` keys replaced.
 
-    doc = json.loads(json.dumps(sc.raw))
+    The file is edited with tomlkit, so comments, key order, layout and the scenario's name are
+    kept byte for byte; a gain given as one number stays one number when the designed values of
+    all agents are equal, and becomes one entry per agent otherwise.
+    """
+    import tomlkit
+
     g = result.gains
-    doc["gains"] = {"c": g.c, "iota": g.iota, "k1": g.k1.tolist(), "k2": g.k2.tolist(),
-                    "sigma": g.sigma.tolist()}
-    doc["name"] = f"{sc.name}-designed"
-    Path(out).write_text("# written by dptco design\n" + tomli_w.dumps(doc), encoding="utf-8")
+    designed = {"c": float(g.c), "iota": float(g.iota), "k1": [float(x) for x in g.k1],
+                "k2": [float(x) for x in g.k2], "sigma": [float(x) for x in g.sigma]}
+    source = Path(sc.path)
+    try:
+        text = source.read_text(encoding="utf-8")
+    except OSError as exc:
+        raise ScenarioError(str(source), "<file>", f"a readable scenario file to edit ({exc})") from None
+    doc = tomlkit.parse(text)
+    gains = doc["gains"]
+    for key, value in designed.items():
+        if isinstance(value, list) and not isinstance(gains.get(key), list) and len(set(value)) == 1:
+            value = value[0]
+        gains[key] = value
+    try:
+        Path(out).write_text(tomlkit.dumps(doc), encoding="utf-8")
+    except OSError as exc:
+        raise ScenarioError(out, "--write", f"a writable path ({exc})") from None
 
 
 def cmd_simulate(args) -> int:
@@ -118,7 +139,10 @@ def cmd_simulate(args) -> int:
         raise ScenarioError("command line", "--newton-scheme",
                             "direct, gmres, bcgstab, tfqmr or auto with --method physical or rk4 (the block "
                             "schemes use the scaled method's per-agent structure)", args.newton_scheme)
-    settings = SimulationSettings.from_scenario(system.scenario, method=args.method,
+    if args.t_end is not None and not args.t_end > system.scenario.schedule.t0:
+        raise ScenarioError("<command line>", "--t-end",
+                            f"an end time after t0 = {system.scenario.schedule.t0:g}", args.t_end)
+    settings = SimulationSettings.from_scenario(system.scenario, t_end=args.t_end, method=args.method,
                                                 physical_stop=args.stop_distance, progress=not args.quiet,
                                                 rk4_step=args.h, max_num_steps=args.max_steps,
                                                 jit=args.jit or None, linear_solver=args.linear_solver,
@@ -193,79 +217,141 @@ def cmd_certify(args) -> int:
         print(report.summary_text())
         if args.out:
             print(f"report written to {Path(args.out) / 'report.md'}")
-    return 0
+    return EXIT_NOT_CERTIFIED if args.strict and not report.certified else 0
 
 
 # ------------------------------------------------------------------ parser
-def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="dptco", description=__doc__.splitlines()[0])
-    sub = p.add_subparsers(dest="verb", required=True)
+class _HelpFormatter(argparse.ArgumentDefaultsHelpFormatter):
+    """Shows "(default: X)" after every option that has a value default; the options whose
+    default is "not given" say in their help what happens then."""
 
-    r = sub.add_parser("regressor", help="symbolic regressor export")
-    r.add_argument("scenario")
-    r.add_argument("--format", choices=["json", "latex", "c", "python", "casadi"], default="json")
+    def _get_help_string(self, action):
+        if action.default is None or isinstance(action.default, bool) or action.default is argparse.SUPPRESS:
+            return action.help
+        return super()._get_help_string(action)
+
+
+def _parser(sub, name: str, help: str, description: str):
+    return sub.add_parser(name, help=help, description=description, formatter_class=_HelpFormatter)
+
+
+def _scenario_arg(p) -> None:
+    p.add_argument("scenario", help="scenario file (TOML; every key is described in docs/scenario.md)")
+
+
+def _quiet_arg(p, what: str = "progress bars") -> None:
+    p.add_argument("--quiet", action="store_true", help=f"no {what} on stderr (default: shown)")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(
+        prog="dptco", formatter_class=_HelpFormatter,
+        description="Design and verify distributed prescribed-time convex optimisation (DPTCO) "
+                    "controllers for networks of Euler-Lagrange robots.",
+        epilog="Exit codes: 0 success; 1 failed computation (partial results kept); 2 bad input "
+               "(one line on stderr naming the file or flag and the key); 3 negative verdict with "
+               "verify/certify --strict; 130/143 interrupted by SIGINT/SIGTERM. Reference: docs/cli.md.")
+    p.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
+    sub = p.add_subparsers(dest="verb", required=True, metavar="VERB")
+
+    r = _parser(sub, "regressor", "symbolic regressor export",
+                "Derive C(q, qdot) from the mass matrix, check Properties 1-2 and print the regressor "
+                "Omega with M(q) x1 + C(q, qdot) x2 = Omega(q, qdot, x1, x2) theta.")
+    _scenario_arg(r)
+    r.add_argument("--format", choices=["json", "latex", "c", "python", "casadi"], default="json",
+                   help="json: expressions as strings; latex; c: C99 function; python: NumPy module; "
+                        "casadi: a serialised casadi.Function")
     r.set_defaults(func=cmd_regressor)
 
-    v = sub.add_parser("verify", help="constants and DC1-DC4 for the scenario's gains")
-    v.add_argument("scenario")
-    v.add_argument("--json", action="store_true")
+    v = _parser(sub, "verify", "constants and DC1-DC4 for the scenario's gains",
+                "Compute the design constants of the scenario and check DC1-DC4 and the small-gain "
+                "test for its [gains].")
+    _scenario_arg(v)
+    v.add_argument("--json", action="store_true", help="print one JSON document on stdout (keys: docs/cli.md; default: a readable table)")
+    v.add_argument("--strict", action="store_true",
+                   help="exit 3 when the gains are not certified (default: exit 0 with either verdict)")
     v.set_defaults(func=cmd_verify)
 
-    d = sub.add_parser("design", help="certified gains by NLP (Ipopt)")
-    d.add_argument("scenario")
-    d.add_argument("--json", action="store_true")
-    d.add_argument("--margin", type=float, default=0.01)
-    d.add_argument("--write", metavar="OUT.toml")
+    d = _parser(sub, "design", "certified gains by NLP (Ipopt)",
+                "Find gains satisfying DC1-DC4 with a relative margin on every strict inequality, "
+                "minimising max_i of one gain.")
+    _scenario_arg(d)
+    d.add_argument("--json", action="store_true", help="print one JSON document on stdout (keys: docs/cli.md; default: a readable table)")
+    d.add_argument("--margin", type=float, default=0.01,
+                   help="relative margin on every strict inequality, in (0, 10)")
+    d.add_argument("--write", metavar="OUT.toml",
+                   help="copy the scenario to OUT.toml with only the [gains] values replaced "
+                        "(comments, order and name kept; default: write nothing)")
     d.add_argument("--objective", choices=["k2", "k1", "sigma", "c"], default="k2",
-                   help="minimise max_i of this gain (default k2); 'c' needs --k2-cap")
-    d.add_argument("--iota", type=float, help="fix iota (> 2) instead of optimising it")
-    d.add_argument("--k2-cap", type=float, help="upper bound on max_i k2 (objective c)")
+                   help="minimise max_i of this gain; 'c' needs --k2-cap")
+    d.add_argument("--iota", type=float, help="fix iota (> 2) instead of optimising it (default: optimised)")
+    d.add_argument("--k2-cap", type=float, help="upper bound on max_i k2 (default: none; required with --objective c)")
     d.set_defaults(func=cmd_design)
 
-    s = sub.add_parser("simulate", help="closed-loop run")
-    s.add_argument("scenario")
-    s.add_argument("--out", required=True)
-    s.add_argument("--t-eval", help="comma-separated times included exactly in the output grid")
-    s.add_argument("--method", choices=["scaled", "physical", "rk4"], default="scaled")
+    s = _parser(sub, "simulate", "closed-loop run",
+                "Integrate the closed loop from t0 through the prescribed time T to t_end and write "
+                "trajectory.npz, summary.json, gradient.png and formation.png to --out.")
+    _scenario_arg(s)
+    s.add_argument("--out", required=True, metavar="DIR", help="output directory (created if missing)")
+    s.add_argument("--t-end", type=float, metavar="T_END",
+                   help="end of the run in s (default: the scenario's simulation.t_end)")
+    s.add_argument("--t-eval", metavar="T1,T2,...", help="comma-separated times included exactly in the output "
+                                                         "grid (default: none)")
+    s.add_argument("--method", choices=["scaled", "physical", "rk4"], default="scaled",
+                   help="scaled: mu-clock formulation reaching T - simulation.closest; physical: CVODES in t; "
+                        "rk4: the paper's fixed-step RK4")
     s.add_argument("--stop-distance", type=float, default=1e-3,
-                   help="physical/rk4: stop this far before T (default 1e-3)")
-    s.add_argument("--h", type=float, default=1e-5, help="rk4 step (default 1e-5)")
+                   help="physical and rk4: stop this far before T, in s")
+    s.add_argument("--h", type=float, default=1e-5, help="rk4 step in s")
     s.add_argument("--max-steps", type=int, help="CVODES steps allowed per segment (default 200000)")
     s.add_argument("--jit", action="store_true",
-                   help="compile the vector field and its Jacobian to C (cached by expression hash)")
+                   help="compile the vector field and its Jacobian to C, cached by expression hash "
+                        "(default: CasADi's virtual machine)")
     s.add_argument("--linear-solver", help="CasADi linear solver for CVODES' Newton systems (default qr)")
     s.add_argument("--newton-scheme",
                    choices=["auto", "direct", "block", "block-direct", "gmres", "bcgstab", "tfqmr"],
                    help="Newton linear algebra: direct factorisation, block (GMRES preconditioned by the "
                         "per-agent block diagonal, compiled), block-direct, or unpreconditioned Krylov "
                         "(default auto: direct below 200 states, block-direct from there)")
-    s.add_argument("--quiet", action="store_true", help="no progress bar")
+    _quiet_arg(s, "progress bar")
     s.set_defaults(func=cmd_simulate)
 
-    rp = sub.add_parser("reproduce", help="the paper's example end to end")
-    rp.add_argument("--out", default="out/reproduce")
-    rp.add_argument("--quiet", action="store_true")
+    rp = _parser(sub, "reproduce", "the paper's example end to end",
+                 "Verify the paper's gains, design certified gains, simulate through T and draw the "
+                 "figures, on the built-in six-robot scenario.")
+    rp.add_argument("--out", default="out/reproduce", metavar="DIR", help="output directory")
+    _quiet_arg(rp)
     rp.set_defaults(func=cmd_reproduce)
 
-    b = sub.add_parser("batch", help="many runs of one scenario in parallel (local processes)")
-    b.add_argument("scenario")
-    b.add_argument("--out", required=True)
-    b.add_argument("--runs", type=int, default=10)
-    b.add_argument("--vary", choices=["initial", "theta", "gains", "none"], default="initial")
-    b.add_argument("--spread", type=float, default=1.0)
-    b.add_argument("--seed", type=int, default=0)
+    b = _parser(sub, "batch", "many runs of one scenario in parallel (local processes)",
+                "Simulate variations of one scenario in parallel; every run's record (what was varied "
+                "and its summary) is appended to DIR/results.jsonl as it finishes.")
+    _scenario_arg(b)
+    b.add_argument("--out", required=True, metavar="DIR", help="output directory for results.jsonl")
+    b.add_argument("--runs", type=int, default=10, help="number of runs")
+    b.add_argument("--vary", choices=["initial", "theta", "gains", "none"], default="initial",
+                   help="initial: y(t0) + U(-spread, spread); theta: theta drawn uniformly in theta_bounds; "
+                        "gains: c, k1, k2, sigma times 10^U(-spread, spread); none: identical copies")
+    b.add_argument("--spread", type=float, default=1.0,
+                   help="size of the variation (position offset in the output's unit, or decades of gain)")
+    b.add_argument("--seed", type=int, default=0, help="seed of the random draws (same seed, same runs)")
     b.add_argument("--workers", type=int, help="processes (default: all cores)")
-    b.add_argument("--method", choices=["scaled", "physical", "rk4"], default="scaled")
-    b.add_argument("--quiet", action="store_true")
+    b.add_argument("--method", choices=["scaled", "physical", "rk4"], default="scaled",
+                   help="integration method of every run (see simulate --method)")
+    _quiet_arg(b, "progress bar")
     b.set_defaults(func=cmd_batch)
 
-    c = sub.add_parser("certify", help="check the paper's claims on the scenario")
-    c.add_argument("scenario")
-    c.add_argument("--json", action="store_true")
-    c.add_argument("--out")
-    c.add_argument("--frontier-gains", default="c,k1,k2,sigma",
-                   help="gains the frontier factor multiplies (default all: c,k1,k2,sigma)")
-    c.add_argument("--quiet", action="store_true")
+    c = _parser(sub, "certify", "check the paper's claims on the scenario",
+                "Check Lemma 3's identities, sandwich bounds and derivative inequalities on the scenario "
+                "(symbolic, exact or sampled+ipopt, as labelled), along a trajectory, and the gain frontier.")
+    _scenario_arg(c)
+    c.add_argument("--json", action="store_true", help="print one JSON document on stdout (keys: docs/cli.md; default: a readable table)")
+    c.add_argument("--out", metavar="DIR", help="write report.md with figures to DIR (default: no report)")
+    c.add_argument("--frontier-gains", default="c,k1,k2,sigma", metavar="LIST",
+                   help="comma-separated gains the frontier factor multiplies")
+    c.add_argument("--strict", action="store_true",
+                   help="exit 3 when the scenario's gains are not certified (default: exit 0 with either verdict)")
+    _quiet_arg(c)
     c.set_defaults(func=cmd_certify)
     return p
 
