@@ -1,4 +1,4 @@
-"""Issue 2: the symbolic model layer against independent derivations."""
+"""The symbolic model layer against independent derivations."""
 from __future__ import annotations
 
 import ctypes

@@ -1,4 +1,4 @@
-"""Scenario validation (CONTRACT.md section 1): every bad file exits 2 naming file and key."""
+"""Scenario validation (docs/scenario.md): every bad file exits 2 naming file and key."""
 from __future__ import annotations
 
 import dataclasses
@@ -14,7 +14,7 @@ def test_paper_scenario_parses_into_frozen_dataclasses():
     sc = load_scenario(PAPER)
     assert sc.n_agents == 6 and sc.model.n == 2 and sc.model.p == 3
     assert sc.gains.k1 == (5.0,) * 6 and sc.schedule.a == 10.0 and sc.simulation.t_end == 5.0
-    # varpi defaults to y - omega (zero initial tracking error, NOTES.md)
+    # varpi defaults to y - omega (zero initial tracking error, docs/paper-notes.md)
     assert sc.initial.varpi[0] == pytest.approx((0.0, 1.0))
     assert sc.initial.varpi[3] == pytest.approx((-1.0, -3.0))
     with pytest.raises(dataclasses.FrozenInstanceError):
