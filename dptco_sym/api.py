@@ -40,7 +40,15 @@ class Status(enum.Enum):
 
     @classmethod
     def from_failure(cls, failure: str | None) -> "Status":
-        """The status matching a failure reason of the simulator (``None``: successful)."""
+        """The status matching a failure reason of the simulator (``None``: successful).
+
+        Examples
+        --------
+        >>> Status.from_failure("CV_TOO_MUCH_WORK in physical time t in [1.9, 1.99]: ...")
+        <Status.max_steps_reached: 'max_steps_reached'>
+        >>> Status.from_failure(None).name
+        'successful'
+        """
         if not failure:
             return cls.successful
         text = failure.lower()
@@ -166,7 +174,17 @@ class SimulationResult:
 
     def plot(self, out_dir: str | Path | None = None) -> dict:
         """The paper's figures (``gradient``, ``formation`` for planar outputs) as Matplotlib figures;
-        saved as PNG in ``out_dir`` if given."""
+        saved as PNG in ``out_dir`` (and closed) if given.
+
+        Examples
+        --------
+        >>> import dptco_sym, matplotlib.pyplot as plt
+        >>> from dptco_sym.scenario import builtin_scenario_path
+        >>> figs = dptco_sym.simulate(builtin_scenario_path(), t_end=2.2).plot()
+        >>> sorted(figs), [ax.get_xlabel() for ax in figs["gradient"].axes]
+        (['formation', 'gradient'], ['', 't [s]'])
+        >>> plt.close("all")
+        """
         from . import plots
 
         return plots.paper_figures(self, out_dir)

@@ -20,8 +20,9 @@ Z_STAR = np.array([-1.0 / 12.0, -1.0 / 6.0])
 
 def test_doctests_of_the_api_and_the_package_run():
     import dptco_sym.api as api
+    import dptco_sym.batch as batch
 
-    for module in (api, dptco_sym):
+    for module in (api, batch, dptco_sym):
         res = doctest.testmod(module, optionflags=doctest.ELLIPSIS | doctest.NORMALIZE_WHITESPACE)
         assert res.attempted > 0 and res.failed == 0, module.__name__
 
