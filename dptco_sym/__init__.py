@@ -21,7 +21,7 @@ import types as _types
 
 __version__ = "0.1.0"
 
-from .api import (  # noqa: E402
+from .api import (
     SimulationResult,
     Status,
     certify,
@@ -33,8 +33,18 @@ from .api import (  # noqa: E402
     verify,
 )
 
-__all__ = ["__version__", "load", "simulate", "verify", "design", "certify", "regressor", "load_result",
-           "SimulationResult", "Status"]
+__all__ = [
+    "SimulationResult",
+    "Status",
+    "__version__",
+    "certify",
+    "design",
+    "load",
+    "load_result",
+    "regressor",
+    "simulate",
+    "verify",
+]
 
 
 class _Package(_types.ModuleType):

@@ -20,8 +20,17 @@ import numpy as np
 from .errors import ComputationError, ModelError, ScenarioError
 from .scenario import Scenario, load_scenario
 
-__all__ = ["Status", "SimulationResult", "load", "simulate", "verify", "design", "certify",
-           "regressor", "load_result"]
+__all__ = [
+    "SimulationResult",
+    "Status",
+    "certify",
+    "design",
+    "load",
+    "load_result",
+    "regressor",
+    "simulate",
+    "verify",
+]
 
 #: trajectory arrays of ``trajectory.npz`` (and of :class:`SimulationResult`)
 TRAJECTORY_KEYS = ("t", "y", "varpi", "v", "qdot", "tau", "theta_hat", "ybar_error",
@@ -39,7 +48,7 @@ class Status(enum.Enum):
     interrupted = "interrupted"                #: stopped by the user (SIGINT/SIGTERM)
 
     @classmethod
-    def from_failure(cls, failure: str | None) -> "Status":
+    def from_failure(cls, failure: str | None) -> Status:
         """The status matching a failure reason of the simulator (``None``: successful).
 
         Examples
@@ -135,7 +144,7 @@ class SimulationResult:
 
     # ---- conversions
     @classmethod
-    def from_simulation(cls, res, failure: str | None = None) -> "SimulationResult":
+    def from_simulation(cls, res, failure: str | None = None) -> SimulationResult:
         """Wrap a :class:`dptco_sym.simulate.SimulationResult` (complete or partial)."""
         failure = failure or res.failure
         status = Status.from_failure(failure)

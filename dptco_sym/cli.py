@@ -7,7 +7,6 @@ Exit codes: 0 success, 1 failed computation (readable reason; partial results ke
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 from pathlib import Path
 

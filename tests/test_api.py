@@ -9,9 +9,9 @@ import sys
 
 import numpy as np
 import pytest
+from conftest import PAPER, ROOT, run_cli, variant
 
 import dptco_sym
-from conftest import PAPER, ROOT, run_cli, variant
 
 #: the paper scenario's optimum in closed form: s1 = s2 = 1, d* = 0 and hexagon offsets summing
 #: to zero give z* = mean_i y^i(t0) / 2 = ((1+2+3-2-2-3)/12, (1+2+3-3-2-3)/12)
@@ -19,8 +19,7 @@ Z_STAR = np.array([-1.0 / 12.0, -1.0 / 6.0])
 
 
 def test_doctests_of_the_api_and_the_package_run():
-    import dptco_sym.api as api
-    import dptco_sym.batch as batch
+    from dptco_sym import api, batch
 
     for module in (api, batch, dptco_sym):
         res = doctest.testmod(module, optionflags=doctest.ELLIPSIS | doctest.NORMALIZE_WHITESPACE)

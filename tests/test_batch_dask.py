@@ -10,17 +10,16 @@ import sys
 
 import numpy as np
 import pytest
-
 from conftest import PAPER, ROOT, paper_dict
 
 distributed = pytest.importorskip("distributed")
 
-from dptco_sym.batch import make_runs, run_from_record, run_one  # noqa: E402
+from dptco_sym.batch import make_runs, run_from_record, run_one
 
 
 def readme_dask_snippet() -> str:
     text = (ROOT / "README.md").read_text(encoding="utf-8")
-    blocks = re.findall(r"```python\n(.*?)```", text, flags=re.S)
+    blocks = re.findall(r"```python\n(.*?)```", text, flags=re.DOTALL)
     hits = [b for b in blocks if "LocalCluster" in b and "run_batch" in b]
     assert len(hits) == 1, "the README must hold exactly one Dask snippet with a LocalCluster"
     return hits[0]

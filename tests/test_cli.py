@@ -8,8 +8,8 @@ import tomllib
 
 import numpy as np
 import pytest
-
 from conftest import PAPER, ROOT, run_cli, variant
+
 from dptco_sym import cli
 
 GAIN_KEYS = ("c", "iota", "k1", "k2", "sigma")

@@ -19,7 +19,6 @@ import sys
 import tomllib
 
 import pytest
-
 from conftest import ROOT
 
 DOCS = ROOT / "docs"
@@ -75,7 +74,7 @@ def scenario_doc() -> str:
 
 
 def doc_examples() -> list[dict]:
-    return [tomllib.loads(b) for b in re.findall(r"```toml\n(.*?)```", scenario_doc(), flags=re.S)]
+    return [tomllib.loads(b) for b in re.findall(r"```toml\n(.*?)```", scenario_doc(), flags=re.DOTALL)]
 
 
 def accepted_keys(monkeypatch) -> tuple[set[str], set[str]]:
@@ -107,7 +106,7 @@ def accepted_keys(monkeypatch) -> tuple[set[str], set[str]]:
 
 def documented_keys() -> set[str]:
     """The backticked first cell of every row of the key-reference tables."""
-    return set(re.findall(r"^\| `([A-Za-z_][\w.]*)` \|", scenario_doc(), flags=re.M))
+    return set(re.findall(r"^\| `([A-Za-z_][\w.]*)` \|", scenario_doc(), flags=re.MULTILINE))
 
 
 def test_scenario_doc_names_exactly_the_keys_the_parser_accepts(monkeypatch):
@@ -120,7 +119,7 @@ def test_scenario_doc_names_exactly_the_keys_the_parser_accepts(monkeypatch):
 
 
 def test_scenario_doc_rows_give_type_default_range_and_unit():
-    rows = re.findall(r"^\| `[\w.]+` \|(.*)\|\s*$", scenario_doc(), flags=re.M)
+    rows = re.findall(r"^\| `[\w.]+` \|(.*)\|\s*$", scenario_doc(), flags=re.MULTILINE)
     for row in rows:
         cells = [c.strip() for c in row.split("|")]
         assert len(cells) == 5 and all(cells), f"incomplete row: {row}"
@@ -176,7 +175,7 @@ def test_cli_doc_names_every_verb_flag_and_exit_code():
     assert "--version" in text
     table = text.split("## Exit codes", 1)[1].split("\n## ", 1)[0]
     for code in ("0", "1", "2", "3", "130", "143"):
-        assert re.search(rf"^\| {code} \|", table, flags=re.M), f"exit code {code} not documented"
+        assert re.search(rf"^\| {code} \|", table, flags=re.MULTILINE), f"exit code {code} not documented"
     for key in ("paper_certified", "corrected", "c_star", "closest_to_T", "checked_by", "varied"):
         assert key in text
 
@@ -186,7 +185,7 @@ def test_readme_links_the_docs_and_its_python_snippet_runs(tmp_path):
     text = (ROOT / "README.md").read_text(encoding="utf-8")
     for doc in ("docs/scenario.md", "docs/cli.md", "docs/paper-notes.md"):
         assert doc in text and (ROOT / doc).is_file()
-    blocks = [b for b in re.findall(r"```python\n(.*?)```", text, flags=re.S) if "dptco_sym.simulate" in b]
+    blocks = [b for b in re.findall(r"```python\n(.*?)```", text, flags=re.DOTALL) if "dptco_sym.simulate" in b]
     assert len(blocks) == 1
     shutil.copytree(ROOT / "examples", tmp_path / "examples")
     script = blocks[0] + "\nassert r.success and r.t[-1] == 5.0 and again.success\nprint('ok')\n"

@@ -6,7 +6,6 @@ import sys
 
 import numpy as np
 import pytest
-
 from conftest import PAPER, ROOT
 
 Z_STAR = np.array([-1.0 / 12.0, -1.0 / 6.0])   # mean_i y^i(t0) / 2 for the paper scenario
@@ -46,7 +45,7 @@ def test_gradient_figure_has_two_axes_units_and_the_float64_floor(run):
         post = ~run.pre_T
         floor = np.finfo(float).eps * max(1.0, np.abs(run.y[post]).max())
         assert 1e-16 < floor < 1e-14
-        lo, hi = ax_e.get_ylim()
+        lo, _hi = ax_e.get_ylim()
         assert lo == pytest.approx(floor / 1e3) and lo > 1e-20       # no axis down to 1e-56
         spans = [p for p in ax_e.patches if p.get_label() == "below float64 resolution after T"]
         assert len(spans) == 1
