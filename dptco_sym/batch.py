@@ -70,6 +70,11 @@ def make_runs(scenario: dict, n_runs: int, vary: str = "initial", seed: int = 0,
     ``initial``: positions y(t0) perturbed uniformly by +-spread; ``theta``: true parameters drawn
     uniformly inside theta_bounds (per agent); ``gains``: factor 10^U(-spread, spread) on c, k1, k2, sigma;
     ``none``: identical copies (timing).
+
+    >>> from dptco_sym.scenario import builtin_scenario_path, load_scenario
+    >>> runs = make_runs(load_scenario(builtin_scenario_path()).raw, 3, vary="gains", seed=1, spread=0.5)
+    >>> [r.index for r in runs], all(10 ** -0.5 <= r.varied["gain_scale"] <= 10 ** 0.5 for r in runs)
+    ([0, 1, 2], True)
     """
     if vary not in VARIATIONS:
         raise ValueError(f"vary must be one of {VARIATIONS}")
@@ -169,6 +174,14 @@ def run_batch(runs: list[BatchRun], executor=None, workers: int | None = None,
 
     ``executor``: ``None`` (a local process pool of ``workers`` processes, default all cores), any
     ``concurrent.futures.Executor``, or a ``dask.distributed.Client``.
+
+    >>> from concurrent.futures import ThreadPoolExecutor
+    >>> from dptco_sym.scenario import builtin_scenario_path, load_scenario
+    >>> doc = load_scenario(builtin_scenario_path()).raw | {"simulation": {"t_end": 2.05}}
+    >>> with ThreadPoolExecutor(2) as pool:
+    ...     res = run_batch(make_runs(doc, 2, vary="initial", spread=0.2), executor=pool, progress=False)
+    >>> res.n_ok, [d["index"] for d in res.results], sorted(res.results[0]["varied"])
+    (2, [0, 1], ['y'])
     """
     t0 = time.perf_counter()
     own = executor is None

@@ -86,3 +86,23 @@ def test_run_batch_rejects_an_object_that_is_no_executor():
 
     with pytest.raises(TypeError, match="concurrent.futures.Executor or a dask.distributed.Client"):
         run_batch(make_runs(paper_dict(), 1), executor=object(), progress=False)
+
+
+def test_threaded_local_cluster_through_the_client_and_its_executor():
+    """Both a Client and client.get_executor() run the batch (in-process workers, one short run each)."""
+    from distributed import Client, LocalCluster
+
+    from dptco_sym.batch import run_batch
+
+    doc = paper_dict()
+    doc["simulation"]["t_end"] = 2.05
+    runs = make_runs(doc, 2, vary="initial", seed=7, spread=0.2)
+    with LocalCluster(n_workers=2, threads_per_worker=1, processes=False, dashboard_address=None) as cluster, \
+            Client(cluster) as client:
+        by_client = run_batch(runs, executor=client, progress=False)
+        by_executor = run_batch(runs, executor=client.get_executor(), progress=False)
+    assert by_client.n_ok == by_executor.n_ok == 2
+    for a, b in zip(by_client.results, by_executor.results, strict=True):
+        assert a["index"] == b["index"] and a["varied"] == b["varied"]
+        np.testing.assert_allclose(a["summary"]["z_star"], np.mean(a["varied"]["y"], axis=0) / 2, atol=1e-12)
+        assert a["summary"]["error_at_T"] == pytest.approx(b["summary"]["error_at_T"], rel=1e-9)
