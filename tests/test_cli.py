@@ -155,3 +155,22 @@ def test_bad_scenario_is_exit_2_naming_file_and_key(tmp_path):
     path = variant(tmp_path, lambda d: d["gains"].update(c=-1.0))
     res = run_cli("verify", path, "--strict")
     assert res.returncode == 2 and str(path) in res.stderr and "gains.c" in res.stderr
+
+
+def test_design_write_turns_a_scalar_into_one_value_per_agent_only_when_they_differ(tmp_path):
+    """Per-agent parameter boxes give per-agent k1, k2 (k_mbar^i differs); c, iota, sigma stay scalars."""
+    src = tmp_path / "het.toml"
+    boxes = "[[[1.0, 2.0], [0.05, 0.2], [0.2, 0.5]], [[1.0, 1.5], [0.05, 0.1], [0.2, 0.4]], " \
+            "[[1.2, 2.5], [0.05, 0.2], [0.2, 0.5]]]"
+    text = (ROOT / "examples" / "path3.toml").read_text()
+    text = text.replace("theta_bounds = [[1.0, 2.0], [0.05, 0.2], [0.2, 0.5]]", f"theta_bounds = {boxes}")
+    src.write_text(text)
+    out = tmp_path / "out.toml"
+    res = run_cli("design", src, "--write", out, "--json")
+    assert res.returncode == 0, res.stderr
+    gains = tomllib.loads(out.read_text())["gains"]
+    designed = json.loads(res.stdout)["gains"]
+    assert isinstance(gains["k2"], list) and len(set(gains["k2"])) == 3 and gains["k2"] == designed["k2"]
+    assert isinstance(gains["sigma"], float) and gains["sigma"] == designed["sigma"][0]
+    assert isinstance(gains["c"], float)
+    _assert_only_gain_values_differ(text, out.read_text())
