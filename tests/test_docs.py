@@ -62,7 +62,7 @@ def test_no_tracked_file_refers_to_unshipped_material_or_issue_numbers():
 
 
 def test_the_forbidden_patterns_catch_what_they_should():
-    bad = ["see ../" + "shared/x", "CONTRACT" + ".md section 2", "Iss" + "ue 12 fixed", "fixes " + "#7"]
+    bad = ["see ../" + "sha" + "red/x", "CONTRACT" + ".md section 2", "Iss" + "ue 12 fixed", "fixes " + "#" + "7"]
     good = ["colour #1f77b4", "a # comment", "s[#]", "pull request", "x = 3  # 1 per agent"]
     assert all(any(p.search(t) for p in FORBIDDEN) for t in bad)
     assert not any(p.search(t) for t in good for p in FORBIDDEN)
