@@ -292,6 +292,11 @@ def simulate(scenario, *, t_end: float | None = None, method: str | None = None,
         ``success`` is False when the integration failed; the arrays then hold the partial run and
         ``message`` says why.
 
+    Raises
+    ------
+    ScenarioError
+        A bad scenario, or ``t_end`` not after t0.
+
     Examples
     --------
     >>> import dptco_sym
@@ -306,6 +311,9 @@ def simulate(scenario, *, t_end: float | None = None, method: str | None = None,
     from .simulate import simulate as _simulate
 
     system = _system(scenario)
+    t0 = system.scenario.schedule.t0
+    if t_end is not None and not (isinstance(t_end, (int, float)) and t_end > t0):
+        raise ScenarioError("dptco_sym.simulate", "t_end", f"an end time after t0 = {t0:g}", t_end)
     opts = dict(settings, t_end=t_end, method=method, rtol=rtol, atol=atol, closest=closest, progress=progress)
     sim_settings = SimulationSettings.from_scenario(system.scenario, **opts)
     try:

@@ -68,6 +68,11 @@ def test_simulate_honours_the_files_settings_unless_overridden(tmp_path):
     assert r2.t[-1] == 3.0 and 2.75 in r2.t
 
 
+def test_t_end_before_t0_is_rejected_naming_the_argument():
+    with pytest.raises(dptco_sym.api.ScenarioError, match="t_end: expected an end time after t0 = 0"):
+        dptco_sym.simulate(PAPER, t_end=0.0)
+
+
 def test_result_is_frozen_and_its_arrays_read_only():
     r = dptco_sym.simulate(PAPER, t_end=2.1)
     with pytest.raises(dataclasses.FrozenInstanceError):
