@@ -131,7 +131,7 @@ def formation_figure(result):
     ax.plot(y[iT, :, 0], y[iT, :, 1], "^", mfc="none", mec="r", ms=10, mew=1.3, zorder=5,
             label=f"at T (t = {result.t[iT]:.6g} s)")
     z = np.asarray(result.z_star, dtype=float)
-    ax.plot(z[0], z[1], "*", color="gold", mec="k", ms=14, zorder=6, label=f"z* = ({z[0]:.4g}, {z[1]:.4g})")
+    ax.plot(z[0], z[1], "*", color="gold", mec="k", ms=14, zorder=3, label=f"z* = ({z[0]:.4g}, {z[1]:.4g})")
     ax.plot([], [], "D", color="0.6", mec="k", label="initial (agent number)")
     ax.set_aspect("equal")
     ax.set_xlabel(r"$y_1$ [unit of $q_1$]")
