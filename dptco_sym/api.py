@@ -344,8 +344,8 @@ def verify(scenario, gains=None):
     --------
     >>> import dptco_sym
     >>> from dptco_sym.scenario import builtin_scenario_path
-    >>> v = dptco_sym.verify(builtin_scenario_path())
-    >>> v.conditions["DC1"]["holds"], v.conditions["DC2"]["holds"], v.certified
+    >>> doc = dptco_sym.verify(builtin_scenario_path()).to_dict()
+    >>> doc["conditions"]["DC1"]["holds"], doc["conditions"]["DC2"]["holds"], doc["certified"]
     (True, False, False)
     """
     from .verify import verify as _verify
@@ -387,8 +387,8 @@ def design(scenario, *, margin: float = 0.01, objective: str = "k2", iota: float
     >>> import dptco_sym
     >>> from dptco_sym.scenario import builtin_scenario_path
     >>> d = dptco_sym.design(builtin_scenario_path())
-    >>> round(d.gains.iota, 6), d.verification.conditions["DC1"]["holds"]
-    (2.02, True)
+    >>> bool(d.gains.iota >= 2.02 - 1e-9), d.to_dict()["verification"]["certified"]
+    (True, True)
     """
     from .design import DesignSettings, design_gains
     from .verify import problem_constants
@@ -428,7 +428,7 @@ def certify(scenario, *, frontier: bool = True, frontier_gains=("c", "k1", "k2",
     >>> import dptco_sym
     >>> from dptco_sym.scenario import builtin_scenario_path
     >>> rep = dptco_sym.certify(builtin_scenario_path(), frontier=False, samples=50, starts=1)
-    >>> {c["name"]: c["holds"] for c in rep.claims}["U_equals_V"]
+    >>> {c["name"]: c["holds"] for c in rep.to_dict()["claims"]}["U_equals_V"]
     False
     """
     from .certify import certify as _certify

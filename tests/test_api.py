@@ -137,13 +137,17 @@ def test_load_result_names_a_missing_file(tmp_path):
 
 
 def test_verify_and_design_agree_with_the_closed_forms():
-    v = dptco_sym.verify(PAPER)
+    v = dptco_sym.verify(PAPER).to_dict()
     # DC2 for the paper's gains: c* = (c - 4 iota b~ (1 + delta_bar)) / (2 delta_bar) < 0 with b~ = 1/a
-    assert v.constants["b_tilde"] == pytest.approx(1 / 10.0)
-    assert not v.conditions["DC2"]["holds"] and not v.certified
-    d = dptco_sym.design(PAPER)
-    g = d.gains
-    assert g.iota == pytest.approx(2.02) and dptco_sym.verify(PAPER, g).conditions["DC2"]["holds"]
+    c = v["constants"]
+    assert c["b_tilde"] == pytest.approx(1 / 10.0)
+    c_star = (1.3 - 4 * 2.44 * c["b_tilde"] * (1 + c["delta_bar"])) / (2 * c["delta_bar"])
+    assert c["c_star"] == pytest.approx(c_star, rel=1e-12) and c_star < 0
+    assert not v["conditions"]["DC2"]["holds"] and not v["certified"]
+    g = dptco_sym.design(PAPER).gains
+    assert g.iota >= 2.02 * (1 - 1e-12)                                  # DC1 with the 1 % margin
+    again = dptco_sym.verify(PAPER, g).to_dict()
+    assert again["certified"]
 
 
 def test_regressor_json_matches_the_paper_two_link_regressor():
