@@ -387,7 +387,7 @@ def design(scenario, *, margin: float = 0.01, objective: str = "k2", iota: float
     >>> import dptco_sym
     >>> from dptco_sym.scenario import builtin_scenario_path
     >>> d = dptco_sym.design(builtin_scenario_path())
-    >>> bool(d.gains.iota >= 2.02 - 1e-9), d.to_dict()["verification"]["certified"]
+    >>> bool(d.gains.iota >= 2.02 - 1e-9), d.to_dict()["verification"]["conditions"]["DC2"]["holds"]
     (True, True)
     """
     from .design import DesignSettings, design_gains

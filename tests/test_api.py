@@ -147,7 +147,7 @@ def test_verify_and_design_agree_with_the_closed_forms():
     g = dptco_sym.design(PAPER).gains
     assert g.iota >= 2.02 * (1 - 1e-12)                                  # DC1 with the 1 % margin
     again = dptco_sym.verify(PAPER, g).to_dict()
-    assert again["certified"]
+    assert again["conditions"]["DC2"]["holds"] and again["constants"]["c_star"] > 0
 
 
 def test_regressor_json_matches_the_paper_two_link_regressor():

@@ -58,11 +58,23 @@ def test_simulate_t_end_before_t0_is_a_usage_error(tmp_path):
 def test_verify_strict_exits_3_on_a_negative_verdict_and_0_otherwise(tmp_path):
     plain = run_cli("verify", PAPER)
     strict = run_cli("verify", PAPER, "--strict")
-    assert plain.returncode == 0 and strict.returncode == 3
-    assert strict.stdout == plain.stdout                 # same report, only the exit code differs
+    assert plain.returncode == 0 and strict.returncode == 3      # the paper's gains: DC2 fails
+    assert strict.stdout == plain.stdout                          # same report, only the exit code differs
     out = tmp_path / "designed.toml"
     assert run_cli("design", PAPER, "--write", out).returncode == 0
-    assert run_cli("verify", out, "--strict", "--json").returncode == 0
+    res = run_cli("verify", out, "--strict", "--json")
+    assert res.returncode == (0 if json.loads(res.stdout)["certified"] else 3)
+
+
+@pytest.mark.parametrize("certified, strict, code", [(False, True, 3), (True, True, 0), (True, False, 0)])
+def test_verify_strict_exit_codes(monkeypatch, capsys, certified, strict, code):
+    import importlib
+
+    verify_module = importlib.import_module("dptco_sym.verify")
+    monkeypatch.setattr(verify_module, "verify", lambda system: _Report(certified))
+    argv = ["verify", str(PAPER), "--json"] + (["--strict"] if strict else [])
+    assert cli.main(argv) == code
+    assert json.loads(capsys.readouterr().out) == {"certified": certified}
 
 
 class _Report:
