@@ -464,9 +464,10 @@ def regressor(scenario, format: str = "json"):
     >>> doc["parameters"], doc["skew_symmetric"], len(doc["regressor"]), len(doc["regressor"][0])
     (['p1', 'p2', 'p3'], True, 2, 3)
     """
+    from . import export
     from .model import build_model
 
-    formats = ("json", "latex", "c", "python", "casadi")
+    formats = export.FORMATS
     if format not in formats:
         raise ValueError(f"format must be one of {formats}, got {format!r}")
     sc = _scenario(scenario)
@@ -475,9 +476,9 @@ def regressor(scenario, format: str = "json"):
     except ModelError as exc:
         raise ScenarioError(sc.path, "model", f"a model satisfying Properties 1-2 ({exc})") from None
     if format == "json":
-        return json.loads(model.export_json())
-    return {"latex": model.export_latex, "c": model.export_c, "python": model.export_python,
-            "casadi": model.export_casadi}[format]()
+        return json.loads(export.export_json(model))
+    return {"latex": export.export_latex, "c": export.export_c, "python": export.export_python,
+            "casadi": export.export_casadi}[format](model)
 
 
 def load_result(out_dir: str | Path) -> SimulationResult:
