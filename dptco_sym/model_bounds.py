@@ -251,6 +251,11 @@ def _sampled_extremes(model: ELModel, dep, box_q, vertices):
     candidates = []  # (value, which, start index, vertex index)
     for v, th in enumerate(vertices):
         ev = eig(pts, th)
+        bad = np.flatnonzero(~np.all(np.isfinite(ev), axis=1) | ~(ev[:, 0] > 0))
+        if bad.size:  # missed by the up-front check: still named, never skipped
+            k = bad[0]
+            raise NotPositiveDefinite(model, th, {model.q[c].name: float(pts[k, j]) for j, c in enumerate(dep)},
+                                      float(ev[k, 0]) if np.all(np.isfinite(ev[k])) else math.nan)
         for which, vals in (("lo", ev[:, 0]), ("hi", -ev[:, -1])):
             for idx in np.argsort(vals)[:3]:
                 candidates.append((float(vals[idx]), which, int(idx), v))

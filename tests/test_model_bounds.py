@@ -217,3 +217,12 @@ def test_cell_bounds_are_valid_against_dense_sampling():
         assert lower >= eig_lower
         if h < 1e-2:  # second order in the cell size: tight for small cells
             assert lam[:, 0].min() - eig_lower < 1e-3 * lam[:, 0].min()
+
+
+def test_non_finite_mass_matrix_inside_the_box_is_named():
+    # M = diag(I / r, m) is infinite at r = 0, inside q_bounds; the corners alone do not see it
+    m = ELModel.from_mass_matrix("pole", ["th", "r"], ["I", "m"], [["I/r**2", "0"], ["0", "m"]],
+                                 q_bounds=[(-1.0, 1.0), (-1.0, 1.0)], cache=False)
+    with pytest.raises(NotPositiveDefinite, match="not positive definite there") as err:
+        mass_bounds(m, [(0.2, 0.4), (0.8, 1.2)])
+    assert "r = 0" in str(err.value) and "non-finite" in str(err.value)
