@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 from pathlib import Path
 
@@ -112,6 +113,8 @@ def write_designed_scenario(sc, result, out: str) -> None:
 def cmd_simulate(args) -> int:
     from .simulate import SimulationSettings, simulate, write_outputs
 
+    from .errors import Interrupted
+
     system = _load(args.scenario)
     t_eval = _parse_t_eval(args.t_eval)
     if (args.newton_scheme or "").startswith("block") and args.method != "scaled":
@@ -126,9 +129,9 @@ def cmd_simulate(args) -> int:
     out = Path(args.out)
     try:
         result = simulate(system, settings, t_eval=t_eval)
-    except ComputationError as exc:
+    except (ComputationError, Interrupted) as exc:
         if exc.partial is not None:
-            write_outputs(exc.partial, out)
+            write_outputs(exc.partial, out)   # summary.json says "incomplete": true
             print(f"partial trajectory written to {out}", file=sys.stderr)
         raise
     write_outputs(result, out)
@@ -144,12 +147,9 @@ def _fmt(x) -> str:
 
 
 def _parse_t_eval(text: str | None):
-    if not text:
-        return None
-    try:
-        return sorted(float(x) for x in text.split(",") if x.strip())
-    except ValueError:
-        raise ScenarioError("<command line>", "--t-eval", "comma-separated times, e.g. 0.5,1.0,1.5", text) from None
+    from .validate import parse_t_eval
+
+    return parse_t_eval(text)
 
 
 def cmd_reproduce(args) -> int:
@@ -270,25 +270,114 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+def _one_line(exc: BaseException) -> str:
+    text = " ".join(str(exc).split())
+    return text if len(text) <= 2000 else text[:1997] + "..."
+
+
+def _signal_handlers():
+    """SIGINT and SIGTERM raise :class:`Interrupted` (a KeyboardInterrupt) in the main thread, so
+    every verb stops at its next Python-level check, writes what it has, and exits 128 + signal."""
+    import signal
+
+    from .errors import Interrupted, note_signal
+
+    def handler(signum, frame):
+        note_signal(signum)
+        raise Interrupted(signum)
+
+    old = {}
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        try:
+            old[sig] = signal.signal(sig, handler)
+        except (ValueError, OSError):   # not the main thread: keep Python's defaults
+            pass
+    return old
+
+
 def main(argv=None) -> int:
+    """Run one verb. Exit codes: 0 success, 1 failed computation or internal error, 2 bad input,
+    130 / 143 interrupted by SIGINT / SIGTERM (partial results written where the verb has any)."""
+    import signal
+
+    from .errors import InputError, Interrupted, interrupt_signal
+
+    argv = list(sys.argv[1:] if argv is None else argv)
+    debug = "--debug" in argv
+    argv = [a for a in argv if a != "--debug"]
     parser = build_parser()
-    args = parser.parse_args(argv)
+    parser.add_argument("--debug", action="store_true",
+                        help="show the Python traceback of an unexpected error (any position)")
+    old = _signal_handlers()
+    args = None
     try:
+        args = parser.parse_args(argv)
+        from .validate import validate_args
+
+        validate_args(args)
         return args.func(args)
     except ScenarioError as exc:
-        print(f"error: {exc}", file=sys.stderr)
+        _report(debug)
+        print(f"error: {_one_line(exc)}", file=sys.stderr)
+        return 2
+    except (InputError, ModelError) as exc:   # no file in the message: name the scenario
+        _report(debug)
+        where = getattr(args, "scenario", None) or "<input>"
+        print(f"error: {where}: {_one_line(exc)}", file=sys.stderr)
         return 2
     except ComputationError as exc:
-        print(f"failed: {exc.reason}", file=sys.stderr)
+        _report(debug)
+        print(f"failed: {_one_line(exc.reason)}", file=sys.stderr)
         if exc.partial is not None and getattr(args, "json", False):
             doc = exc.partial.to_dict() if hasattr(exc.partial, "to_dict") else None
             if doc is not None:
                 doc["error"] = exc.reason
                 _print_json(doc)
         return 1
-    except KeyboardInterrupt:
-        print("interrupted", file=sys.stderr)
-        return 130
+    except KeyboardInterrupt as exc:
+        signum = interrupt_signal(exc)
+        name = signal.Signals(signum).name if signum in signal.Signals._value2member_map_ else str(signum)
+        _report(debug)
+        print(f"interrupted by {name}" + ("; partial results written" if getattr(exc, "partial", None)
+                                           is not None else ""), file=sys.stderr)
+        return 128 + signum
+    except BrokenPipeError:   # e.g. `dptco regressor ... | head`
+        try:
+            sys.stdout = open(os.devnull, "w")
+        except OSError:
+            pass
+        return 1
+    except SystemExit:
+        raise
+    except MemoryError:
+        _report(debug)
+        print("failed: out of memory (reduce the problem size; rerun with --debug for the traceback)",
+              file=sys.stderr)
+        return 1
+    except BaseException as exc:   # a bug nobody found yet: still one line and exit 1
+        _report(debug)
+        from .errors import as_interrupt
+
+        intr = as_interrupt(exc)
+        if intr is not None:   # the signal surfaced through a C extension as a SystemError
+            print(f"interrupted by {intr.signal_name}", file=sys.stderr)
+            return intr.exit_code
+        print(f"internal error: {type(exc).__name__}: {_one_line(exc)} (this is a bug in dptco; rerun with "
+              "--debug for the traceback)", file=sys.stderr)
+        return 1
+    finally:
+        for sig, h in old.items():
+            try:
+                signal.signal(sig, h)
+            except (ValueError, OSError, TypeError):
+                pass
+
+
+def _report(debug: bool) -> None:
+    if debug:
+        import traceback
+
+        traceback.print_exc(file=sys.stderr)
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -45,6 +45,11 @@ class DesignSettings:
     tol: float = 1e-12
     max_iter: int = 3000      #: Ipopt iteration limit
 
+    def __post_init__(self):
+        from .validate import check_design_settings
+
+        check_design_settings(self)   # SettingError (exit 2) naming the field and its flag
+
 
 @dataclass(frozen=True)
 class DesignResult:

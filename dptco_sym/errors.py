@@ -1,19 +1,45 @@
-"""The two kinds of failure a user can meet, mapped to exit codes by the CLI."""
+"""The kinds of failure a user can meet, mapped to exit codes by the CLI.
+
+* :class:`InputError` (and its subclasses :class:`ScenarioError`, :class:`SettingError`,
+  :class:`ModelError`): bad input, one line naming the file or flag, the key, what was
+  expected and what was given; exit code 2.
+* :class:`ComputationError`: a failed computation (integrator, NLP) with a readable reason and
+  whatever was computed so far; exit code 1.
+* :class:`Interrupted`: SIGINT or SIGTERM; carries the partial result; exit code 128 + signal
+  (130 for SIGINT, 143 for SIGTERM).
+"""
 from __future__ import annotations
 
+import signal
 
-class ScenarioError(ValueError):
+
+class InputError(ValueError):
+    """Bad input of any origin (scenario file, command-line flag, settings); exit code 2."""
+
+
+class ScenarioError(InputError):
     """Bad input: names the file, the key and what was expected (exit code 2)."""
 
     def __init__(self, file: str, key: str, expected: str, got: object = None):
         self.file, self.key, self.expected, self.got = file, key, expected, got
         msg = f"{file}: {key}: expected {expected}"
         if got is not None:
-            msg += f", got {got!r}"
+            msg += f", got {_short(got)}"
         super().__init__(msg)
 
 
-class ModelError(ValueError):
+class SettingError(ScenarioError):
+    """A bad value of a settings field or command-line flag.
+
+    ``key`` names the field and, where one exists, the flag that sets it
+    (``"physical_stop (--stop-distance)"``); the "file" part is ``<command line>``.
+    """
+
+    def __init__(self, key: str, expected: str, got: object = None, where: str = "<command line>"):
+        super().__init__(where, key, expected, got)
+
+
+class ModelError(InputError):
     """A model that violates the paper's Properties 1-3 (exit code 2 from the CLI)."""
 
 
@@ -26,3 +52,72 @@ class ComputationError(RuntimeError):
     def __init__(self, reason: str, partial: object = None):
         self.reason, self.partial = reason, partial
         super().__init__(reason)
+
+
+class Interrupted(KeyboardInterrupt):
+    """SIGINT or SIGTERM received; ``partial`` carries what was computed before it.
+
+    A subclass of KeyboardInterrupt, so code that already stops cleanly on Ctrl-C stops
+    the same way on SIGTERM. ``exit_code`` is the shell's 128 + signal number.
+    """
+
+    def __init__(self, signum: int = signal.SIGINT, partial: object = None):
+        self.signum, self.partial = int(signum), partial
+        super().__init__(self.signal_name)
+
+    @property
+    def signal_name(self) -> str:
+        try:
+            return signal.Signals(self.signum).name
+        except ValueError:
+            return f"signal {self.signum}"
+
+    @property
+    def exit_code(self) -> int:
+        return 128 + self.signum
+
+    def with_partial(self, partial: object) -> "Interrupted":
+        return Interrupted(self.signum, partial)
+
+
+def interrupt_signal(exc: BaseException) -> int:
+    """The signal number behind a KeyboardInterrupt (SIGINT unless it is an :class:`Interrupted`)."""
+    return exc.signum if isinstance(exc, Interrupted) else int(signal.SIGINT)
+
+
+def _short(got: object, limit: int = 200) -> str:
+    """repr of a given value, cut to ``limit`` characters (a message stays one readable line)."""
+    try:
+        text = repr(got)
+    except Exception:  # noqa: BLE001 - a value whose repr fails is still reported
+        text = f"<{type(got).__name__}>"
+    text = text.replace("\n", "\\n")
+    return text if len(text) <= limit else text[: limit - 3] + "..."
+
+
+class _Pending:
+    """The last SIGINT/SIGTERM a handler saw. CasADi reports an interrupt inside its own calls as a
+    RuntimeError mentioning KeyboardInterrupt, which loses the signal number; the CLI's handler
+    records it here (signals are process-wide, so this one piece of state is too)."""
+
+    signum: int | None = None
+
+
+def note_signal(signum: int) -> None:
+    _Pending.signum = int(signum)
+
+
+def as_interrupt(exc: BaseException) -> Interrupted | None:
+    """The :class:`Interrupted` behind ``exc``: itself, a plain KeyboardInterrupt, or CasADi's
+    RuntimeError for an interrupted call; None for any other exception."""
+    if isinstance(exc, Interrupted):
+        return exc
+    if isinstance(exc, KeyboardInterrupt):
+        return Interrupted(_Pending.signum or signal.SIGINT)
+    if isinstance(exc, RuntimeError) and "KeyboardInterrupt" in str(exc):
+        return Interrupted(_Pending.signum or signal.SIGINT)
+    if isinstance(exc, SystemError):   # raised by the handler inside a C extension's callback
+        inner = exc.__cause__ or exc.__context__
+        if inner is not None and inner is not exc:
+            return as_interrupt(inner)
+    return None

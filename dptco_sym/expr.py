@@ -4,14 +4,33 @@ User expressions (custom mass matrices) are parsed by walking Python's ``ast``
 with a whitelist: names from a given symbol table, numbers, ``+ - * / **``,
 unary minus and the functions ``sin cos tan exp log sqrt``. Nothing is passed
 to ``eval`` or ``sympify``.
+
+Limits keep every input cheap and every accepted value a finite real number:
+
+* ASCII text only (Python folds full-width and other compatibility characters of
+  identifiers to ASCII, which would alias distinct-looking names), at most
+  ``MAX_EXPRESSION_CHARS`` characters, ``MAX_NODES`` syntax nodes and nesting depth
+  ``MAX_DEPTH``;
+* number literals and constant subexpressions of magnitude at most ``MAX_CONSTANT``,
+  evaluated in floating point as they are parsed, so that ``1e999999``, ``p1/0``,
+  ``log(0)``, ``sqrt(-1)``, ``9**9**9**9`` or ``exp(exp(exp(exp(10))))`` are refused
+  before SymPy ever sees them;
+* exponents: a constant of magnitude at most ``MAX_EXPONENT`` when the base depends on
+  a symbol;
+* the result may not contain ``zoo``, ``oo``, ``nan`` or ``I``; :func:`check_finite_real`
+  also evaluates expressions at sample points of their domain.
 """
 from __future__ import annotations
 
 import ast
+import math
 from collections.abc import Mapping, Sequence
 
 import casadi as ca
+import numpy as np
 import sympy as sp
+
+from .errors import InputError
 
 ALLOWED_FUNCTIONS = {
     "sin": sp.sin,
@@ -21,6 +40,22 @@ ALLOWED_FUNCTIONS = {
     "log": sp.log,
     "sqrt": sp.sqrt,
 }
+RESERVED_NAMES = frozenset(ALLOWED_FUNCTIONS) | {"pi", "E", "I", "oo", "zoo", "nan"}
+
+MAX_EXPRESSION_CHARS = 20000   #: characters in one expression
+MAX_NODES = 5000               #: syntax-tree nodes in one expression
+MAX_DEPTH = 200                #: nesting depth of the syntax tree
+MAX_CONSTANT = 1e15            #: magnitude of a literal or a constant subexpression
+MAX_EXPONENT = 16              #: magnitude of an exponent applied to a symbolic base
+
+_FLOAT_FUNCS = {
+    "sin": math.sin,
+    "cos": math.cos,
+    "tan": math.tan,
+    "exp": math.exp,
+    "log": math.log,
+    "sqrt": math.sqrt,
+}
 
 _BINOPS = {
     ast.Add: lambda a, b: a + b,
@@ -29,61 +64,238 @@ _BINOPS = {
     ast.Div: lambda a, b: a / b,
     ast.Pow: lambda a, b: a**b,
 }
+_BINOP_TEXT = {ast.Add: "+", ast.Sub: "-", ast.Mult: "*", ast.Div: "/", ast.Pow: "**"}
 
 
-class ExpressionError(ValueError):
-    """An expression outside the whitelist; the message says which part."""
+class ExpressionError(InputError):
+    """An expression outside the whitelist or the limits; the message says which part."""
+
+
+def _shown(text: str, limit: int = 80) -> str:
+    return repr(text if len(text) <= limit else text[: limit - 3] + "...")
 
 
 def parse_expression(text: str, symbols: Mapping[str, sp.Symbol]) -> sp.Expr:
-    """Parse ``text`` into a SymPy expression over ``symbols`` (whitelist only).
+    """Parse ``text`` into a SymPy expression over ``symbols`` (whitelist and limits only).
 
     >>> q = sp.Symbol("q")
     >>> parse_expression("1 + 2*cos(q)**2", {"q": q})
     2*cos(q)**2 + 1
     """
     if not isinstance(text, (str, int, float)) or isinstance(text, bool):
-        raise ExpressionError(f"expected a string or a number, got {text!r}")
+        raise ExpressionError(f"expected a string or a number, got {type(text).__name__}")
     if isinstance(text, (int, float)):
-        return sp.nsimplify(text) if float(text).is_integer() else sp.Float(text)
+        value = _check_constant(float(text) if abs(text) < 1e300 or isinstance(text, float)
+                                else math.inf, str(text)[:40], str(text)[:40])
+        return sp.Integer(int(text)) if isinstance(text, int) or float(text).is_integer() \
+            else sp.Float(value)
+    if len(text) > MAX_EXPRESSION_CHARS:
+        raise ExpressionError(f"expression of {len(text)} characters, more than the limit of "
+                              f"{MAX_EXPRESSION_CHARS}: {_shown(text)}")
+    if not text.isascii():
+        bad = next(ch for ch in text if not ch.isascii())
+        raise ExpressionError(f"non-ASCII character {bad!r} (U+{ord(bad):04X}) in {_shown(text)}: "
+                              "names and operators must be plain ASCII (look-alike characters would "
+                              "silently alias names)")
+    if not text.strip():
+        raise ExpressionError("empty expression")
     try:
-        tree = ast.parse(text, mode="eval")
+        tree = ast.parse(text.strip(), mode="eval")
     except SyntaxError as exc:
-        raise ExpressionError(f"cannot parse {text!r}: {exc.msg}") from None
-    return _convert(tree.body, symbols, text)
+        raise ExpressionError(f"cannot parse {_shown(text)}: {exc.msg}") from None
+    except (ValueError, RecursionError, MemoryError) as exc:  # e.g. an integer literal of 5000 digits
+        raise ExpressionError(f"cannot parse {_shown(text)}: {type(exc).__name__}: "
+                              f"{str(exc)[:120]}") from None
+    count = 0
+    for _ in ast.walk(tree):
+        count += 1
+        if count > MAX_NODES:
+            raise ExpressionError(f"expression with more than {MAX_NODES} syntax nodes: {_shown(text)}")
+    expr, _value = _convert(tree.body, symbols, text, 0)
+    if expr.has(sp.zoo, sp.oo, sp.nan, sp.I) or (expr.is_number and not expr.is_real):
+        raise ExpressionError(f"{_shown(text)} is not a finite real number (it simplifies to {expr})")
+    return expr
 
 
-def _convert(node: ast.AST, symbols: Mapping[str, sp.Symbol], text: str) -> sp.Expr:
+def _check_constant(value: float | complex, part: str, text: str) -> float:
+    if isinstance(value, complex) or not math.isfinite(value):
+        raise ExpressionError(f"{part!r} in {_shown(text)} is not a finite real number")
+    if abs(value) > MAX_CONSTANT:
+        raise ExpressionError(f"{part!r} in {_shown(text)} has magnitude {abs(value):.3g}, more than "
+                              f"the limit of {MAX_CONSTANT:g}")
+    return value
+
+
+def _convert(node: ast.AST, symbols: Mapping[str, sp.Symbol], text: str,
+             depth: int) -> tuple[sp.Expr, float | None]:
+    """(SymPy expression, its float value if it is constant else None)."""
+    if depth > MAX_DEPTH:
+        raise ExpressionError(f"expression nested deeper than {MAX_DEPTH} levels: {_shown(text)}")
+    part = _Segment(text, node)
     if isinstance(node, ast.BinOp) and type(node.op) in _BINOPS:
-        return _BINOPS[type(node.op)](
-            _convert(node.left, symbols, text), _convert(node.right, symbols, text)
-        )
+        left, lv = _convert(node.left, symbols, text, depth + 1)
+        right, rv = _convert(node.right, symbols, text, depth + 1)
+        op = type(node.op)
+        if op is ast.Div and rv == 0.0:
+            raise ExpressionError(f"division by zero in {part!r} of {_shown(text)}")
+        if op is ast.Pow:
+            if rv is None:
+                raise ExpressionError(f"exponent of {part!r} in {_shown(text)} depends on a symbol; "
+                                      "only constant exponents are allowed")
+            if lv is None and abs(rv) > MAX_EXPONENT:
+                raise ExpressionError(f"exponent {rv:g} in {part!r} of {_shown(text)} exceeds the "
+                                      f"limit of {MAX_EXPONENT} in magnitude")
+            if lv == 0.0 and rv < 0:
+                raise ExpressionError(f"{part!r} in {_shown(text)} is 0 to a negative power")
+        value = None
+        if lv is not None and rv is not None:
+            try:
+                value = _FLOAT_BINOPS[op](lv, rv)
+            except (OverflowError, ZeroDivisionError, ValueError):
+                value = math.inf
+            value = _check_constant(value, part, text)
+        return _BINOPS[op](left, right), value
     if isinstance(node, ast.UnaryOp) and isinstance(node.op, (ast.USub, ast.UAdd)):
-        inner = _convert(node.operand, symbols, text)
-        return -inner if isinstance(node.op, ast.USub) else inner
+        inner, iv = _convert(node.operand, symbols, text, depth + 1)
+        if isinstance(node.op, ast.USub):
+            return -inner, (None if iv is None else -iv)
+        return inner, iv
     if isinstance(node, ast.Constant) and isinstance(node.value, (int, float)) and not isinstance(
         node.value, bool
     ):
         value = node.value
-        return sp.Integer(value) if isinstance(value, int) else sp.Float(value)
+        if isinstance(value, int):
+            if abs(value) > MAX_CONSTANT:
+                raise ExpressionError(f"integer literal {str(value)[:30]}{'...' if len(str(value)) > 30 else ''}"
+                                      f" in {_shown(text)} exceeds the limit of {MAX_CONSTANT:g} in magnitude")
+            return sp.Integer(value), float(value)
+        _check_constant(value, part, text)
+        return sp.Float(value), float(value)
     if isinstance(node, ast.Name):
         if node.id in symbols:
-            return symbols[node.id]
+            return symbols[node.id], None
         if node.id == "pi":
-            return sp.pi
+            return sp.pi, math.pi
         raise ExpressionError(
-            f"unknown name {node.id!r} in {text!r} (known: {', '.join(sorted(symbols)) or 'none'}, pi)"
+            f"unknown name {node.id!r} in {_shown(text)} (known: {', '.join(sorted(symbols)) or 'none'}, pi)"
         )
     if isinstance(node, ast.Call):
-        name = node.func.id if isinstance(node.func, ast.Name) else ast.dump(node.func)
+        name = node.func.id if isinstance(node.func, ast.Name) else type(node.func).__name__
         if name not in ALLOWED_FUNCTIONS:
             raise ExpressionError(
-                f"unknown function {name!r} in {text!r} (allowed: {', '.join(ALLOWED_FUNCTIONS)})"
+                f"unknown function {name!r} in {_shown(text)} (allowed: {', '.join(ALLOWED_FUNCTIONS)})"
             )
         if len(node.args) != 1 or node.keywords:
-            raise ExpressionError(f"function {name!r} takes exactly one argument in {text!r}")
-        return ALLOWED_FUNCTIONS[name](_convert(node.args[0], symbols, text))
-    raise ExpressionError(f"construct {type(node).__name__!r} not allowed in {text!r}")
+            raise ExpressionError(f"function {name!r} takes exactly one argument in {_shown(text)}")
+        arg, av = _convert(node.args[0], symbols, text, depth + 1)
+        value = None
+        if av is not None:
+            try:
+                value = _FLOAT_FUNCS[name](av)
+            except (OverflowError, ValueError):
+                value = math.inf
+            if name == "tan" and abs(math.cos(av)) < 1e-15:
+                value = math.inf
+            value = _check_constant(value, part, text)
+        out = ALLOWED_FUNCTIONS[name](arg)
+        return out, value
+    raise ExpressionError(f"construct {type(node).__name__!r} not allowed in {_shown(text)}")
+
+
+class _Segment:
+    """The source text of a node, computed only when a message needs it."""
+
+    def __init__(self, text: str, node: ast.AST):
+        self.text, self.node = text, node
+
+    def __str__(self) -> str:
+        return (ast.get_source_segment(self.text.strip(), self.node) or "?")[:60]
+
+    def __repr__(self) -> str:
+        return repr(str(self))
+
+    def __format__(self, spec: str) -> str:
+        return format(repr(self) if spec == "r" else str(self), "")
+
+
+def _float_pow(a: float, b: float) -> float:
+    if a < 0 and not float(b).is_integer():
+        raise ValueError("negative base, fractional exponent")
+    return math.pow(a, b)
+
+
+_FLOAT_BINOPS = {
+    ast.Add: lambda a, b: a + b,
+    ast.Sub: lambda a, b: a - b,
+    ast.Mult: lambda a, b: a * b,
+    ast.Div: lambda a, b: a / b,
+    ast.Pow: _float_pow,
+}
+
+
+def check_identifier(name: object) -> str | None:
+    """Why ``name`` cannot be a coordinate or parameter name, or None if it can."""
+    import keyword
+
+    if not isinstance(name, str) or not name:
+        return "a non-empty string"
+    if not name.isascii() or not name.isidentifier():
+        return "a plain ASCII identifier (letters, digits, underscore; not starting with a digit)"
+    if keyword.iskeyword(name) or name in RESERVED_NAMES:
+        return f"a name other than the reserved {name!r}"
+    if len(name) > 64:
+        return "a name of at most 64 characters"
+    return None
+
+
+# --------------------------------------------------------------------------
+# numerical evaluation (no generated source): finiteness on a domain
+# --------------------------------------------------------------------------
+_NP_FUNCS = {sp.sin: np.sin, sp.cos: np.cos, sp.tan: np.tan, sp.exp: np.exp, sp.log: np.log,
+             sp.Abs: np.abs}
+
+
+def evaluate(expr: sp.Basic, values: Mapping[sp.Symbol, np.ndarray]) -> np.ndarray:
+    """Evaluate ``expr`` by a structural walk with NumPy (real arithmetic: a complex value
+    becomes nan). ``values`` maps each free symbol to an array (all of one shape)."""
+    cache: dict = {}
+
+    def walk(e):
+        if e in cache:
+            return cache[e]
+        if e.is_Symbol:
+            out = np.asarray(values[e], dtype=float)
+        elif e.is_Number or e in (sp.pi, sp.E):
+            out = float(e) if e.is_real else math.nan
+        elif e.is_Add:
+            out = sum((walk(a) for a in e.args[1:]), walk(e.args[0]))
+        elif e.is_Mul:
+            out = walk(e.args[0])
+            for a in e.args[1:]:
+                out = out * walk(a)
+        elif e.is_Pow:
+            b, x = walk(e.args[0]), walk(e.args[1])
+            out = np.power(np.asarray(b, dtype=float), x)
+        elif e.func in _NP_FUNCS:
+            out = _NP_FUNCS[e.func](walk(e.args[0]))
+        else:
+            out = np.full(np.shape(next(iter(values.values()), 0.0)), math.nan)
+        cache[e] = out
+        return out
+
+    with np.errstate(all="ignore"):
+        return np.asarray(walk(e if isinstance(e := sp.sympify(expr), sp.Basic) else e), dtype=float)
+
+
+def check_finite_real(expr: sp.Basic, values: Mapping[sp.Symbol, np.ndarray]) -> tuple[bool, dict | None]:
+    """(True, None) if ``expr`` is a finite real number at every sample point of ``values``;
+    otherwise (False, {symbol name: value}) at the first bad point."""
+    val = np.broadcast_to(evaluate(expr, values), np.shape(next(iter(values.values()), np.zeros(1))))
+    bad = ~np.isfinite(val)
+    if not bad.any():
+        return True, None
+    k = int(np.argmax(bad.ravel()))
+    return False, {s.name: float(np.ravel(v)[k]) for s, v in values.items()}
 
 
 # --------------------------------------------------------------------------

@@ -1,8 +1,14 @@
-"""JSON output as CONTRACT.md asks: plain floats, and null (never NaN or inf) where a value is undefined."""
+"""JSON output as CONTRACT.md asks: plain floats, and null (never NaN or inf) where a value is
+undefined; and atomic file writes (temporary file in the same directory, fsync, os.replace), so an
+interrupted run never leaves a truncated output file behind."""
 from __future__ import annotations
 
+import contextlib
 import json
 import math
+import os
+import tempfile
+from pathlib import Path
 
 import numpy as np
 
@@ -27,3 +33,55 @@ def json_safe(obj):
 
 def dumps(obj, indent: int = 2) -> str:
     return json.dumps(json_safe(obj), indent=indent, allow_nan=False)
+
+
+@contextlib.contextmanager
+def atomic_open(path: str | Path, mode: str = "w", encoding: str | None = "utf-8"):
+    """Open a temporary file next to ``path``; on a clean exit it is fsynced and renamed onto
+    ``path`` (atomic on POSIX), on an exception (including KeyboardInterrupt) it is removed and
+    ``path`` keeps its previous content."""
+    path = Path(path)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    binary = "b" in mode
+    try:
+        os.chmod(tmp, 0o666 & ~_umask())   # mkstemp makes 0600; keep the usual permissions
+        with os.fdopen(fd, mode, encoding=None if binary else encoding) as fh:
+            yield fh
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        with contextlib.suppress(OSError):
+            os.unlink(tmp)
+        raise
+
+
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
+
+
+def write_text_atomic(path: str | Path, text: str) -> None:
+    """``path.write_text(text)``, atomically."""
+    with atomic_open(path, "w") as fh:
+        fh.write(text)
+
+
+def write_json_atomic(path: str | Path, doc) -> None:
+    """``doc`` as JSON (:func:`dumps`) plus a newline, atomically."""
+    write_text_atomic(path, dumps(doc) + "\n")
+
+
+def savez_atomic(path: str | Path, **arrays) -> None:
+    """``np.savez_compressed(path, **arrays)``, atomically (``path`` should end in .npz)."""
+    with atomic_open(path, "wb") as fh:
+        np.savez_compressed(fh, **arrays)
+
+
+def append_line_durable(fh, line: str) -> None:
+    """Append one whole line to an open text file and push it to disk (flush + fsync), so a kill
+    leaves complete lines only."""
+    fh.write(line.rstrip("\n") + "\n")
+    fh.flush()
+    os.fsync(fh.fileno())

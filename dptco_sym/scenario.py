@@ -13,6 +13,16 @@ Extensions beyond CONTRACT.md (documented in the README):
   on a coordinate other than through periodic functions (Property 3 needs a box).
 * ``[simulation]`` accepts ``rtol``, ``atol`` and ``closest`` (distance to T at
   which the scaled run stops, default 1e-9).
+
+Limits (checked here, before anything is built; see :data:`LIMITS`): every number is
+finite and representable as a float, and lies in a documented range (gains at most
+1e30, positions and parameters at most 1e9 in magnitude, ...); ``n_agents`` at most
+``MAX_AGENTS`` and at most ``MAX_EDGES`` edges, with a memory estimate in the message;
+files of at most ``MAX_FILE_BYTES`` and nesting depth ``MAX_NESTING``; names are plain
+ASCII identifiers; custom mass-matrix and Coriolis expressions are parsed here (whitelist
+and limits of :mod:`dptco_sym.expr`) and evaluated at sample points of the coordinate and
+parameter boxes, where each entry must be a finite real number; a custom mass matrix
+that depends on a coordinate other than 2 pi-periodically needs ``q_bounds``.
 """
 from __future__ import annotations
 
@@ -23,6 +33,35 @@ from pathlib import Path
 from typing import Any
 
 from .errors import ScenarioError
+from .expr import ExpressionError, check_identifier
+
+MAX_FILE_BYTES = 5_000_000   #: largest scenario file read
+MAX_NESTING = 16             #: deepest nesting of arrays / tables in a scenario
+MAX_AGENTS = 2000            #: largest network (dense Laplacian eigenvalues, one CasADi graph per agent)
+MAX_EDGES = 200_000          #: most explicit or generated edges
+MAX_DOF = 8                  #: most coordinates of a custom model
+MAX_PARAMETERS = 64          #: most parameters of a custom model
+BIG = 1e9                    #: magnitude limit of positions, parameters, bounds
+GAIN_MAX = 1e30              #: magnitude limit of c, k1, k2, sigma (their products stay in float range)
+LIMITS = {"file bytes": MAX_FILE_BYTES, "nesting": MAX_NESTING, "n_agents": MAX_AGENTS,
+          "edges": MAX_EDGES, "coordinates": MAX_DOF, "parameters": MAX_PARAMETERS,
+          "magnitude": BIG, "gains": GAIN_MAX, "iota": 100.0, "T": 1e6, "a": 1e6, "m": 20.0,
+          "edge weight": 1e6, "s1, s2": 1e6}
+
+
+def memory_estimate_bytes(n_agents: int, n_edges: int, n: int = 2, p: int = 3) -> float:
+    """A rough up-front estimate of the memory a system of this size needs: the dense
+    Laplacian and its eigen-decomposition (about 5 N^2 doubles), the edge list, and per agent
+    the symbolic closed loop and the integrator's sparse Jacobian (measured at about 0.5 MB per
+    agent for the two-link arm, scaled by (n + p)^2 / 25)."""
+    return 8.0 * 5 * n_agents**2 + 100.0 * n_edges + 0.5e6 * n_agents * ((n + p) ** 2 / 25)
+
+
+def _fmt_bytes(b: float) -> str:
+    for unit, scale in (("TB", 1e12), ("GB", 1e9), ("MB", 1e6)):
+        if b >= scale:
+            return f"{b / scale:.3g} {unit}"
+    return f"{b / 1e3:.3g} kB"
 
 GRAPH_KINDS = ("cycle", "path", "star", "complete")
 MODEL_KINDS = ("two_link", "custom", "planar_arm")
@@ -185,9 +224,9 @@ class _Table:
 
     # scalar readers -----------------------------------------------------
     def number(self, name: str, default: Any = ..., *, lo: float | None = None,
-               lo_open: bool = False, hi: float | None = None) -> float:
+               lo_open: bool = False, hi: float | None = BIG, hi_open: bool = False) -> float:
         value = self.get(name, default)
-        return _check_number(value, self, name, lo=lo, lo_open=lo_open, hi=hi)
+        return _check_number(value, self, name, lo=lo, lo_open=lo_open, hi=hi, hi_open=hi_open)
 
     def integer(self, name: str, default: Any = ..., *, lo: int | None = None,
                 hi: int | None = None) -> int:
@@ -211,35 +250,44 @@ class _Table:
         return value
 
 
-def _check_number(value, table: _Table, name: str, *, lo=None, lo_open=False, hi=None) -> float:
+def _check_number(value, table: _Table, name: str, *, lo=None, lo_open=False, hi=BIG,
+                  hi_open=False) -> float:
+    """A finite float in [lo, hi] (open ends as told); ``hi`` defaults to BIG, and a value below
+    -BIG is refused too unless ``lo`` says otherwise."""
     if isinstance(value, bool) or not isinstance(value, (int, float)):
         raise table.err(name, "a number", value)
+    if isinstance(value, int) and abs(value) > 2**1023:
+        digits = len(str(abs(value))) if abs(value) < 10**4000 else "more than 4000"
+        raise table.err(name, f"a number within float range (|x| < 1.8e308); an integer of {digits} "
+                        "digits was given")
     value = float(value)
     if not math.isfinite(value):
         raise table.err(name, "a finite number", value)
+    if lo is None and hi is not None and value < -hi:
+        raise table.err(name, f"a number in [{-hi:g}, {hi:g}]", value)
     if lo is not None and (value < lo or (lo_open and value == lo)):
         raise table.err(name, f"a number {'>' if lo_open else '>='} {lo:g}", value)
-    if hi is not None and value > hi:
-        raise table.err(name, f"a number <= {hi:g}", value)
+    if hi is not None and (value > hi or (hi_open and value == hi)):
+        raise table.err(name, f"a number {'<' if hi_open else '<='} {hi:g}", value)
     return value
 
 
-def _vector(value, table: _Table, name: str, length: int, *, lo=None, lo_open=False) -> Vec:
+def _vector(value, table: _Table, name: str, length: int, *, lo=None, lo_open=False, hi=BIG) -> Vec:
     if not isinstance(value, list) or len(value) != length:
         raise table.err(name, f"a list of {length} numbers", value)
     out = []
     for k, item in enumerate(value):
-        out.append(_check_number(item, table, f"{name}[{k}]", lo=lo, lo_open=lo_open))
+        out.append(_check_number(item, table, f"{name}[{k}]", lo=lo, lo_open=lo_open, hi=hi))
     return tuple(out)
 
 
 def _per_agent_scalar(table: _Table, name: str, n_agents: int, *, lo=None, lo_open=False,
-                      default: Any = ...) -> Vec:
+                      default: Any = ..., hi=BIG) -> Vec:
     """A scalar (broadcast to all agents) or a list of one value per agent."""
     value = table.get(name, default)
     if isinstance(value, list):
-        return _vector(value, table, name, n_agents, lo=lo, lo_open=lo_open)
-    return (_check_number(value, table, name, lo=lo, lo_open=lo_open),) * n_agents
+        return _vector(value, table, name, n_agents, lo=lo, lo_open=lo_open, hi=hi)
+    return (_check_number(value, table, name, lo=lo, lo_open=lo_open, hi=hi),) * n_agents
 
 
 def _per_agent_vector(table: _Table, name: str, n_agents: int, length: int,
@@ -299,12 +347,16 @@ def _string_matrix(table: _Table, name: str, n: int, required: bool = True):
     return tuple(tuple(str(x) for x in row) for row in value)
 
 
-def _names(table: _Table, name: str) -> tuple[str, ...]:
+def _names(table: _Table, name: str, limit: int) -> tuple[str, ...]:
     value = table.get(name)
-    if not isinstance(value, list) or not value or not all(
-        isinstance(x, str) and x.isidentifier() for x in value
-    ):
+    if not isinstance(value, list) or not value:
         raise table.err(name, "a non-empty list of identifier names", value)
+    if len(value) > limit:
+        raise table.err(name, f"at most {limit} names (the supported size)", len(value))
+    for k, x in enumerate(value):
+        why = check_identifier(x)
+        if why:
+            raise table.err(f"{name}[{k}]", why, x)
     if len(set(value)) != len(value):
         raise table.err(name, "distinct names", value)
     return tuple(value)
@@ -316,6 +368,10 @@ def _names(table: _Table, name: str) -> tuple[str, ...]:
 def _network(root: _Table) -> NetworkSpec:
     t = root.sub("network", ("n_agents", "graph", "edges"))
     n_agents = t.integer("n_agents", lo=2)
+    if n_agents > MAX_AGENTS:
+        raise t.err("n_agents", f"at most {MAX_AGENTS} agents (the supported limit; about "
+                    f"{_fmt_bytes(memory_estimate_bytes(n_agents, n_agents))} of memory would be needed "
+                    f"for this network)", n_agents)
     if t.has("graph") and t.has("edges"):
         raise t.err("graph", "either 'graph' or 'edges', not both")
     if not t.has("graph") and not t.has("edges"):
@@ -324,10 +380,18 @@ def _network(root: _Table) -> NetworkSpec:
         kind = t.choice("graph", GRAPH_KINDS)
         if kind == "cycle" and n_agents < 3:
             raise t.err("graph", "at least 3 agents for a cycle", n_agents)
+        n_edges = n_agents * (n_agents - 1) // 2 if kind == "complete" else n_agents
+        if n_edges > MAX_EDGES:
+            raise t.err("graph", f"at most {MAX_EDGES} edges (the supported limit); {kind!r} on "
+                        f"{n_agents} agents has {n_edges} (about "
+                        f"{_fmt_bytes(memory_estimate_bytes(n_agents, n_edges))} of memory)", kind)
         return NetworkSpec(n_agents, kind, ())
     raw = t.get("edges")
     if not isinstance(raw, list) or not raw:
         raise t.err("edges", "a non-empty list of [i, j, weight] triples", raw)
+    if len(raw) > min(MAX_EDGES, n_agents * (n_agents - 1) // 2):
+        raise t.err("edges", f"at most {min(MAX_EDGES, n_agents * (n_agents - 1) // 2)} edges "
+                    f"(each undirected pair once, at most {MAX_EDGES})", f"{len(raw)} edges")
     edges = []
     seen = set()
     for k, e in enumerate(raw):
@@ -340,7 +404,7 @@ def _network(root: _Table) -> NetworkSpec:
                 raise t.err(f"{key}[{idx}]", f"an agent index in 0..{n_agents - 1}", val)
         if i == j:
             raise t.err(key, "two different agents (self edges are not allowed)", e)
-        w = _check_number(w, t, f"{key}[2]", lo=0.0, lo_open=True)
+        w = _check_number(w, t, f"{key}[2]", lo=0.0, lo_open=True, hi=LIMITS["edge weight"])
         pair = (min(i, j), max(i, j))
         if pair in seen:
             raise t.err(key, "each undirected edge listed once", e)
@@ -353,10 +417,10 @@ def _links(t: _Table, n_links: int) -> LinksSpec | None:
     if not t.has("links"):
         return None
     lt = t.sub("links", ("mass", "length", "com", "inertia"))
-    mass = _vector(lt.get("mass"), lt, "mass", n_links, lo=0.0, lo_open=True)
-    length = _vector(lt.get("length"), lt, "length", n_links, lo=0.0, lo_open=True)
-    com = _vector(lt.get("com"), lt, "com", n_links, lo=0.0)
-    inertia = _vector(lt.get("inertia"), lt, "inertia", n_links, lo=0.0)
+    mass = _vector(lt.get("mass"), lt, "mass", n_links, lo=0.0, lo_open=True, hi=1e6)
+    length = _vector(lt.get("length"), lt, "length", n_links, lo=0.0, lo_open=True, hi=1e3)
+    com = _vector(lt.get("com"), lt, "com", n_links, lo=0.0, hi=1e3)
+    inertia = _vector(lt.get("inertia"), lt, "inertia", n_links, lo=0.0, hi=1e6)
     return LinksSpec(mass, length, com, inertia)
 
 
@@ -382,11 +446,18 @@ def _model(root: _Table, n_agents: int) -> ModelSpec:
         extra["n_links"] = n_links
         extra["links"] = _links(t, n_links)
     else:
-        coords = _names(t, "coordinates")
-        params = _names(t, "parameters")
+        for k in ("n_links", "links"):
+            if t.has(k):
+                raise t.err(k, f"no '{k}' for kind 'custom' (only for planar_arm)")
+        coords = _names(t, "coordinates", MAX_DOF)
+        params = _names(t, "parameters", MAX_PARAMETERS)
         clash = set(coords) & set(params)
         if clash:
             raise t.err("parameters", "names distinct from the coordinates", sorted(clash))
+        velocities = {f"{c}_dot" for c in coords}
+        clash = velocities & set(params)
+        if clash:
+            raise t.err("parameters", "names distinct from the velocities <coordinate>_dot", sorted(clash))
         n, p = len(coords), len(params)
         extra.update(
             coordinates=coords,
@@ -415,7 +486,93 @@ def _model(root: _Table, n_agents: int) -> ModelSpec:
     else:
         theta = _per_agent_vector(t, "theta", n_agents, p)
     bounds = _boxes(t, "theta_bounds", n_agents, p)
-    return ModelSpec(kind=kind, n=n, p=p, theta=theta, theta_bounds=bounds, **extra)
+    spec = ModelSpec(kind=kind, n=n, p=p, theta=theta, theta_bounds=bounds, **extra)
+    if kind == "custom":
+        _check_custom_expressions(t, spec)
+    return spec
+
+
+def _check_custom_expressions(t: _Table, spec: ModelSpec, samples: int = 64) -> None:
+    """Parse the custom mass matrix (and Coriolis matrix) with the whitelist, evaluate every
+    entry at sample points of the coordinate box times the parameter boxes (corners and random
+    points) and refuse an entry that is not a finite real number there; without q_bounds,
+    refuse a mass matrix that is not 2 pi-periodic in every coordinate it depends on."""
+    import numpy as np
+    import sympy as sp
+
+    from .expr import check_finite_real, parse_expression, symbols_vector
+
+    q = symbols_vector(spec.coordinates)
+    th = symbols_vector(spec.parameters)
+    qd = symbols_vector([f"{c}_dot" for c in spec.coordinates])
+    table = {s.name: s for s in q + th}
+    M = []
+    for i, row in enumerate(spec.mass_matrix):
+        for j, text in enumerate(row):
+            try:
+                M.append(((i, j), parse_expression(text, table)))
+            except ExpressionError as exc:
+                raise t.err(f"mass_matrix[{i}][{j}]", f"an expression over the coordinates and "
+                            f"parameters ({exc})") from None
+    C = []
+    if spec.coriolis is not None:
+        ctable = dict(table, **{s.name: s for s in qd})
+        for i, row in enumerate(spec.coriolis):
+            for j, text in enumerate(row):
+                try:
+                    C.append(((i, j), parse_expression(text, ctable)))
+                except ExpressionError as exc:
+                    raise t.err(f"coriolis[{i}][{j}]", "an expression over the coordinates, "
+                                f"<coordinate>_dot velocities and parameters ({exc})") from None
+    rng = np.random.default_rng(12345)
+    box_q = spec.q_bounds or ((-math.pi, math.pi),) * spec.n
+    n_pts = samples
+    vals: dict = {}
+    for k, s in enumerate(q):
+        lo, hi = box_q[k]
+        vals[s] = np.concatenate([[lo, hi, 0.5 * (lo + hi)], rng.uniform(lo, hi, n_pts - 3)])
+    # parameters: every agent's box, at its corners (two per axis, cycled) and inside
+    boxes = set(spec.theta_bounds)
+    cols = {s: [] for s in th}
+    for box in boxes:
+        for k, s in enumerate(th):
+            lo, hi = box[k]
+            corner = np.where(np.arange(n_pts) % (2 << (k % 16)) < (1 << (k % 16)), lo, hi)
+            cols[s].append(np.where(np.arange(n_pts) < n_pts // 2, corner, rng.uniform(lo, hi, n_pts)))
+    reps = len(boxes)
+    for s in q:
+        vals[s] = np.tile(vals[s], reps)
+    for s in th:
+        vals[s] = np.concatenate(cols[s])
+    for s in qd:
+        vals[s] = rng.uniform(-2.0, 2.0, n_pts * reps)
+    for key, entries in (("mass_matrix", M), ("coriolis", C)):
+        for (i, j), e in entries:
+            ok, where = check_finite_real(e, {s: vals[s] for s in e.free_symbols} or {q[0]: vals[q[0]]})
+            if not ok:
+                at = ", ".join(f"{k} = {v:.6g}" for k, v in sorted(where.items()))
+                raise t.err(f"{key}[{i}][{j}]", "an expression that is a finite real number over the "
+                            "coordinate box (q_bounds, else [-pi, pi]) and theta_bounds", f"{spec.__getattribute__(key)[i][j]} at {at}")
+    if spec.q_bounds is None:
+        shift = {s: vals[s] + 2 * math.pi for s in q}
+        for (i, j), e in M:
+            for s in q:
+                if s not in e.free_symbols:
+                    continue
+                base = {x: vals[x] for x in e.free_symbols}
+                a = np.broadcast_to(_eval(e, base), (n_pts * reps,))
+                b = np.broadcast_to(_eval(e, dict(base, **{s: shift[s]})), (n_pts * reps,))
+                if not np.allclose(a, b, rtol=1e-9, atol=1e-9 * max(1.0, float(np.max(np.abs(a))))):
+                    raise t.err("q_bounds", f"a box for the coordinates: mass_matrix[{i}][{j}] depends on "
+                                f"{s.name} other than 2 pi-periodically, so Property 3 (k_mlow I <= M(q) "
+                                "<= k_mbar I) needs q_bounds = [[lower, upper], ...]; it is missing")
+    del sp
+
+
+def _eval(e, values):
+    from .expr import evaluate
+
+    return evaluate(e, values)
 
 
 def regular_polygon(n_agents: int) -> Rows:
@@ -430,8 +587,8 @@ def _objective(root: _Table, n_agents: int, n: int) -> ObjectiveSpec:
     t = root.sub("objective", ("kind", "source", "s1", "s2", "formation", "offsets"))
     kind = t.choice("kind", OBJECTIVE_KINDS)
     source = _vector(t.get("source"), t, "source", n)
-    s1 = _per_agent_scalar(t, "s1", n_agents, lo=0.0)
-    s2 = _per_agent_scalar(t, "s2", n_agents, lo=0.0)
+    s1 = _per_agent_scalar(t, "s1", n_agents, lo=0.0, hi=LIMITS["s1, s2"])
+    s2 = _per_agent_scalar(t, "s2", n_agents, lo=0.0, hi=LIMITS["s1, s2"])
     for i in range(n_agents):
         if s1[i] + s2[i] <= 0:
             raise t.err("s1", f"s1 + s2 > 0 for every agent (Assumption 3: strong convexity); agent {i} has s1 + s2 = {s1[i] + s2[i]:g}")
@@ -456,25 +613,25 @@ def _objective(root: _Table, n_agents: int, n: int) -> ObjectiveSpec:
 def _schedule(root: _Table) -> ScheduleSpec:
     t = root.sub("schedule", ("kind", "a", "m", "T", "t0"))
     kind = t.choice("kind", SCHEDULE_KINDS)
-    T = t.number("T", lo=0.0, lo_open=True)
-    t0 = t.number("t0", 0.0)
+    T = t.number("T", lo=0.0, lo_open=True, hi=LIMITS["T"])
+    t0 = t.number("t0", 0.0, hi=1e6)
     if kind != "reciprocal" and t.has("a"):
         raise t.err("a", "'a' only with kind = 'reciprocal'")
     if kind != "power" and t.has("m"):
         raise t.err("m", "'m' only with kind = 'power'")
-    a = t.number("a", lo=0.0, lo_open=True) if kind == "reciprocal" else 10.0
-    m = t.number("m", lo=1.0) if kind == "power" else 1.0
+    a = t.number("a", lo=0.0, lo_open=True, hi=LIMITS["a"]) if kind == "reciprocal" else 10.0
+    m = t.number("m", lo=1.0, hi=LIMITS["m"]) if kind == "power" else 1.0
     return ScheduleSpec(kind, T, t0, a, m)
 
 
 def _gains(root: _Table, n_agents: int) -> GainSpec:
     t = root.sub("gains", ("c", "iota", "k1", "k2", "sigma"))
     return GainSpec(
-        c=t.number("c", lo=0.0, lo_open=True),
-        iota=t.number("iota", lo=0.0, lo_open=True),
-        k1=_per_agent_scalar(t, "k1", n_agents, lo=0.0, lo_open=True),
-        k2=_per_agent_scalar(t, "k2", n_agents, lo=0.0, lo_open=True),
-        sigma=_per_agent_scalar(t, "sigma", n_agents, lo=0.0, lo_open=True),
+        c=t.number("c", lo=0.0, lo_open=True, hi=GAIN_MAX),
+        iota=t.number("iota", lo=0.0, lo_open=True, hi=LIMITS["iota"]),
+        k1=_per_agent_scalar(t, "k1", n_agents, lo=0.0, lo_open=True, hi=GAIN_MAX),
+        k2=_per_agent_scalar(t, "k2", n_agents, lo=0.0, lo_open=True, hi=GAIN_MAX),
+        sigma=_per_agent_scalar(t, "sigma", n_agents, lo=0.0, lo_open=True, hi=GAIN_MAX),
     )
 
 
@@ -497,17 +654,50 @@ def _initial(root: _Table, n_agents: int, n: int, p: int, offsets: Rows) -> Init
 
 def _simulation(root: _Table, schedule: ScheduleSpec) -> SimulationSpec:
     t = root.sub("simulation", ("t_end", "rtol", "atol", "closest"))
-    t_end = t.number("t_end", lo=schedule.t0, lo_open=True)
+    T_end = schedule.T + schedule.t0
+    t_end = t.number("t_end", lo=T_end, hi=T_end + 1e6)
+    # the last pre-T point T + t0 - closest must stay strictly before T + t0 in floating point,
+    # with room for the integrator's relative error in the remaining time
+    c_lo = closest_lower_bound(T_end)
     return SimulationSpec(
         t_end=t_end,
-        rtol=t.number("rtol", 1e-10, lo=0.0, lo_open=True, hi=1e-2),
-        atol=t.number("atol", 1e-12, lo=0.0, lo_open=True, hi=1.0),
-        closest=t.number("closest", 1e-9, lo=0.0, lo_open=True, hi=schedule.T),
+        rtol=t.number("rtol", 1e-10, lo=1e-15, hi=1e-2),
+        atol=t.number("atol", 1e-12, lo=1e-300, hi=1.0),
+        closest=t.number("closest", 1e-9, lo=c_lo, hi=schedule.T, hi_open=True),
     )
+
+
+def closest_lower_bound(T_end: float) -> float:
+    """Smallest distance to T accepted for a stop: 64 units in the last place of T + t0 (and at
+    least 1e-300), so that T + t0 - distance is a float strictly before T + t0 even after the
+    integrator's relative error in the remaining time."""
+    return max(64 * math.ulp(abs(T_end)), 1e-300)
 
 
 def parse_scenario(data: dict, file: str = "<scenario>") -> Scenario:
     """Validate a decoded TOML document (see CONTRACT.md section 1)."""
+    _check_nesting(data, file)
+    try:
+        return _parse(data, file)
+    except RecursionError:
+        raise ScenarioError(file, "<root>", f"a document nested at most {MAX_NESTING} levels deep") from None
+
+
+def _check_nesting(data, file: str) -> None:
+    """Refuse documents nested deeper than MAX_NESTING (checked without recursion)."""
+    stack = [(data, 0, "<root>")]
+    while stack:
+        obj, depth, where = stack.pop()
+        if depth > MAX_NESTING:
+            raise ScenarioError(file, where, f"arrays and tables nested at most {MAX_NESTING} levels deep")
+        if isinstance(obj, dict):
+            stack.extend((v, depth + 1, f"{k}" if where == "<root>" else f"{where}.{k}")
+                         for k, v in obj.items())
+        elif isinstance(obj, list):
+            stack.extend((v, depth + 1, where) for v in obj[:MAX_EDGES + 1])
+
+
+def _parse(data: dict, file: str) -> Scenario:
     root = _Table(file, "", data, ("name", "network", "model", "objective", "schedule", "gains",
                                    "initial", "simulation"))
     name = root.string("name")
@@ -526,6 +716,11 @@ def load_scenario(path: str | Path) -> Scenario:
     """Read and validate a scenario file; bad files raise ScenarioError."""
     path = Path(path)
     try:
+        if path.is_dir():
+            raise ScenarioError(str(path), "<file>", "a scenario file; this is a directory")
+        if path.exists() and path.stat().st_size > MAX_FILE_BYTES:
+            raise ScenarioError(str(path), "<file>", f"a scenario file of at most {MAX_FILE_BYTES} bytes",
+                                f"{path.stat().st_size} bytes")
         text = path.read_text(encoding="utf-8")
     except FileNotFoundError:
         raise ScenarioError(str(path), "<file>", "an existing scenario file; not found") from None
@@ -535,6 +730,11 @@ def load_scenario(path: str | Path) -> Scenario:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise ScenarioError(str(path), "<file>", f"valid TOML ({exc})") from None
+    except RecursionError:
+        raise ScenarioError(str(path), "<file>", f"TOML nested at most {MAX_NESTING} levels deep "
+                            "(arrays or inline tables nest too deeply to read)") from None
+    except (ValueError, MemoryError) as exc:   # e.g. an integer literal beyond Python's digit limit
+        raise ScenarioError(str(path), "<file>", f"valid TOML ({type(exc).__name__}: {str(exc)[:160]})") from None
     return parse_scenario(data, str(path))
 
 

@@ -35,8 +35,8 @@ import casadi as ca
 import numpy as np
 
 from .closed_loop import ClosedLoop
-from .errors import ComputationError
-from .jsonio import dumps
+from .errors import ComputationError, as_interrupt
+from .jsonio import dumps, savez_atomic, write_json_atomic  # noqa: F401
 from .system import Gains, NetworkedSystem
 
 METHODS = ("scaled", "physical", "rk4")
@@ -72,6 +72,11 @@ class SimulationSettings:
     atol_norm: bool = True          #: scaled method: atol acts as atol * max(1, max|X|) over each segment
                                     #: (X at its start), i.e. components far below the largest scaled
                                     #: error are controlled relative to it (docs/numerics.md)
+
+    def __post_init__(self):
+        from .validate import check_simulation_settings
+
+        check_simulation_settings(self)   # SettingError (exit 2) naming the field and its flag
 
     @classmethod
     def from_scenario(cls, sc, **overrides) -> "SimulationSettings":
@@ -127,6 +132,7 @@ class SimulationResult:
         if self.scaled.get("e_r_tilde") is not None and len(self.scaled["e_r_tilde"]):
             doc["scaled_error_max"] = {"e_r_tilde": float(np.max(np.linalg.norm(self.scaled["e_r_tilde"], axis=1))),
                                        "e_s_tilde": float(np.max(np.linalg.norm(self.scaled["e_s_tilde"], axis=1)))}
+        doc["incomplete"] = self.failure is not None   # partial result (failure or interruption)
         if self.failure:
             doc["failure"] = self.failure
         return doc
@@ -305,25 +311,37 @@ def _segment_loop(F: ca.Function, x0: np.ndarray, bounds: np.ndarray, K: int, pa
     bar = _progress(len(bounds) - 1, settings.progress, desc)
     x = x0
     frac = np.linspace(0, 1, K + 1)[1:]
-    for a, b in zip(bounds[:-1], bounds[1:]):
-        rho = 1.0 if scale is None else float(scale(x))
-        p = np.atleast_1d(params(a, b)) if scale is None else np.r_[params(a, b), rho]
-        try:
-            res = rho * np.asarray(F(x0=x / rho, p=p)["xf"])
-        except RuntimeError as exc:
-            failure = _readable(exc, where(a, b, x), method)
-            break
-        _accumulate(stats, F.stats())
-        if not np.all(np.isfinite(res)):
-            failure = f"non-finite values {where(a, b, x)}"
-            break
-        pts = a + (b - a) * frac
-        pts[-1] = b
-        out_s.extend(pts)
-        out_x.extend(res.T)
-        x = res[:, -1]
-        if bar:
-            bar.update()
+    a = b = bounds[0]
+    try:   # SIGINT/SIGTERM: stop, keep the segments done (stats["interrupted"] = signal number)
+        for a, b in zip(bounds[:-1], bounds[1:]):
+            rho = 1.0 if scale is None else float(scale(x))
+            p = np.atleast_1d(params(a, b)) if scale is None else np.r_[params(a, b), rho]
+            try:
+                res = rho * np.asarray(F(x0=x / rho, p=p)["xf"])
+            except RuntimeError as exc:
+                if as_interrupt(exc) is not None:
+                    raise as_interrupt(exc) from None
+                failure = _readable(exc, where(a, b, x), method)
+                break
+            _accumulate(stats, F.stats())
+            if not np.all(np.isfinite(res)):
+                failure = f"non-finite values {where(a, b, x)}"
+                break
+            pts = a + (b - a) * frac
+            pts[-1] = b
+            out_s.extend(pts)
+            out_x.extend(res.T)
+            x = res[:, -1]
+            if bar:
+                bar.update()
+    except (KeyboardInterrupt, SystemError) as exc:
+        intr = as_interrupt(exc)
+        if intr is None:
+            raise
+        k = min(len(out_s), len(out_x))
+        del out_s[k:], out_x[k:]
+        failure = f"interrupted by {intr.signal_name} {where(a, b, x)}"
+        stats["interrupted"] = intr.signum
     if bar:
         bar.close()
     return np.array(out_s), np.array(out_x), stats, failure
@@ -476,36 +494,46 @@ def _run_rk4(cl: ClosedLoop, settings: SimulationSettings, t_eval_pre) -> dict:
         grid.extend(pts)
     bar = _progress(len(grid), settings.progress, "rk4")
     t_cur = sch.t0
-    for t_next in grid:
-        n_steps = max(1, int(math.ceil((t_next - t_cur) / settings.rk4_step - 1e-9)))
-        h = (t_next - t_cur) / n_steps
-        xt = np.concatenate([x, [t_cur]])
-        done = 0
-        while done < n_steps and failure is None:
-            if n_steps - done >= chunk:
-                xt = np.asarray(many(xt, h))[:, -1]
-                done += chunk
-            else:
-                xt = np.asarray(step(xt, h)).ravel()
-                done += 1
-            if not np.all(np.isfinite(xt)) or np.max(np.abs(xt[:-1])) > 1e8 * scale:
-                failure = (f"RK4 with h = {settings.rk4_step:g} became unstable near t = {xt[-1]:.6g} "
-                           f"(T - t = {T_end - xt[-1]:.3g}): the closed loop's fast modes grow like mu; "
-                           "use --method scaled")
-        nsteps += done
-        if failure:
-            break
-        x = xt[:-1]
-        t_cur = t_next
-        out_t.append(t_next)
-        out_x.append(x)
-        if bar:
-            bar.update()
+    stats = {}
+    try:   # SIGINT/SIGTERM: stop, keep the grid points done
+        for t_next in grid:
+            n_steps = max(1, int(math.ceil((t_next - t_cur) / settings.rk4_step - 1e-9)))
+            h = (t_next - t_cur) / n_steps
+            xt = np.concatenate([x, [t_cur]])
+            done = 0
+            while done < n_steps and failure is None:
+                if n_steps - done >= chunk:
+                    xt = np.asarray(many(xt, h))[:, -1]
+                    done += chunk
+                else:
+                    xt = np.asarray(step(xt, h)).ravel()
+                    done += 1
+                if not np.all(np.isfinite(xt)) or np.max(np.abs(xt[:-1])) > 1e8 * scale:
+                    failure = (f"RK4 with h = {settings.rk4_step:g} became unstable near t = {xt[-1]:.6g} "
+                               f"(T - t = {T_end - xt[-1]:.3g}): the closed loop's fast modes grow like mu; "
+                               "use --method scaled")
+            nsteps += done
+            if failure:
+                break
+            x = xt[:-1]
+            t_cur = t_next
+            out_t.append(t_next)
+            out_x.append(x)
+            if bar:
+                bar.update()
+    except (KeyboardInterrupt, SystemError) as exc:
+        intr = as_interrupt(exc)
+        if intr is None:
+            raise
+        k = min(len(out_t), len(out_x))
+        del out_t[k:], out_x[k:]
+        failure = f"interrupted by {intr.signal_name} near t = {t_cur:.6g} (T - t = {T_end - t_cur:.3g})"
+        stats["interrupted"] = intr.signum
     if bar:
         bar.close()
     t = np.array(out_t)
     arrs = _physical_arrays(cl, t, np.array(out_x))
-    return dict(t=t, remaining=T_end - t, stats={"nsteps": nsteps, "nfevals": 4 * nsteps, "njevals": 0},
+    return dict(t=t, remaining=T_end - t, stats={"nsteps": nsteps, "nfevals": 4 * nsteps, "njevals": 0, **stats},
                 failure=failure, scaled={}, **arrs)
 
 
@@ -525,7 +553,11 @@ def _run_free(cl: ClosedLoop, settings: SimulationSettings, t_last: float, y_las
     F = ca.integrator("free_cvodes", "cvodes", {"x": x, "ode": cl.free(x)}, t_last, list(grid), opts)
     try:
         res = np.asarray(F(x0=np.concatenate([y_last, qd_last]))["xf"]).T
-    except RuntimeError as exc:
+    except (RuntimeError, KeyboardInterrupt) as exc:
+        intr = as_interrupt(exc)
+        if intr is not None:
+            return (np.zeros(0), np.zeros((0, x.numel())), {"interrupted": intr.signum},
+                    f"interrupted by {intr.signal_name} in the free motion after T")
         return np.zeros(0), np.zeros((0, x.numel())), {}, _readable(exc, "in the free motion after T")
     st = {}
     _accumulate(st, F.stats())
@@ -542,10 +574,10 @@ def simulate(system: NetworkedSystem, settings: SimulationSettings = SimulationS
     cl = ClosedLoop(system, gains)
     sch = system.schedule
     T_end = sch.T + sch.t0
-    t_eval = sorted(set(float(t) for t in (t_eval or [])))
-    for t in t_eval:
-        if not sch.t0 <= t <= settings.t_end:
-            raise ValueError(f"t_eval time {t} outside [t0, t_end] = [{sch.t0}, {settings.t_end}]")
+    from .validate import check_run
+
+    # t_end, the stop distance and every t_eval time against T (SettingError naming the flag)
+    t_eval = check_run(settings, sch.T, sch.t0, t_eval)
     stop = settings.closest if settings.method == "scaled" else settings.physical_stop
     pre_eval = [t for t in t_eval if t < T_end - stop]
     runner = {"scaled": _run_scaled, "physical": _run_physical, "rk4": _run_rk4}[settings.method]
@@ -565,6 +597,8 @@ def simulate(system: NetworkedSystem, settings: SimulationSettings = SimulationS
     if failure is None:
         tg, xs, st, failure = _run_free(cl, settings, t_last, parts["y"][-1].ravel(), parts["qdot"][-1].ravel(),
                                         t_eval)
+        if "interrupted" in st:
+            stats["interrupted"] = st["interrupted"]
         if tg.size:
             M = len(tg)
             y_post = xs[:, : N * n].reshape(M, N, n)
@@ -588,6 +622,13 @@ def simulate(system: NetworkedSystem, settings: SimulationSettings = SimulationS
         method=settings.method, t=np.asarray(pre["t"]), **parts, global_gradient=global_grad, z_star=cl.z_star, T=sch.T, t0=sch.t0,
         t_end=settings.t_end, closest_to_T=closest, error_at_T=err_T, pre_T=mask, scaled=pre["scaled"],
         stats=stats, wall_s=time.perf_counter() - t_start, failure=failure, settings=settings)
+    missing = [t for t in t_eval if not np.any(result.t == t)] if failure is None else []
+    if missing:   # every requested time is on the grid or refused up front: never silently dropped
+        raise ComputationError(f"requested output times {missing[:5]} did not land on the grid", partial=result)
+    if "interrupted" in stats:
+        from .errors import Interrupted
+
+        raise Interrupted(stats["interrupted"], partial=result)
     if failure:
         raise ComputationError(failure, partial=result)
     return result
@@ -601,10 +642,10 @@ def write_outputs(result: SimulationResult, out: Path) -> None:
     if result.scaled.get("s") is not None:
         extra = {"s": result.scaled["s"], "e_r_tilde": result.scaled["e_r_tilde"],
                  "e_s_tilde": result.scaled["e_s_tilde"]}
-    np.savez_compressed(out / "trajectory.npz", t=result.t, y=result.y, varpi=result.varpi, v=result.v,
+    savez_atomic(out / "trajectory.npz", t=result.t, y=result.y, varpi=result.varpi, v=result.v,
                         qdot=result.qdot, tau=result.tau, theta_hat=result.theta_hat,
                         ybar_error=result.ybar_error, global_gradient=result.global_gradient,
                         z_star=result.z_star, pre_T=result.pre_T, **extra)
-    (out / "summary.json").write_text(dumps(result.summary()) + "\n")
-    if len(result.t) > 1:
+    write_json_atomic(out / "summary.json", result.summary())
+    if len(result.t) > 1 and "interrupted" not in result.stats:   # interrupted: data first, fast
         result.plot(out)
