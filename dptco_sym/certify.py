@@ -25,7 +25,7 @@ import numpy as np
 from .closed_loop import ClosedLoop
 from .design import DesignSettings, design_gains
 from .errors import ComputationError
-from .jsonio import dumps
+from .jsonio import dumps, write_json_atomic, write_text_atomic
 from .linear import late_phase
 from .lyapunov import (LyapunovConstants, LyapunovFunctions, U_matrix, falsify, reachable_basis,
                        symbolic_lyapunov)
@@ -322,7 +322,7 @@ def write_report(report: CertifyReport, system: NetworkedSystem, out: Path) -> P
     if report.sim is not None:
         report.sim.plot(out)
         figs += ["gradient.png", "formation.png"]
-    (out / "certify.json").write_text(dumps(report.to_dict()) + "\n")
+    write_json_atomic(out / "certify.json", report.to_dict())
     sc = system.scenario
     lines = [f"# Certification report: {sc.name}", "",
              f"Scenario `{sc.path}`: N = {system.N}, model `{sc.model.kind}`, schedule `{sc.schedule.kind}`, "
@@ -392,5 +392,5 @@ def write_report(report: CertifyReport, system: NetworkedSystem, out: Path) -> P
     for fig in figs:
         lines.append(f"![{fig}]({fig})")
     path = out / "report.md"
-    path.write_text("\n".join(lines) + "\n")
+    write_text_atomic(path, "\n".join(lines) + "\n")
     return path

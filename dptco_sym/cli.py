@@ -308,6 +308,9 @@ def main(argv=None) -> int:
     parser = build_parser()
     parser.add_argument("--debug", action="store_true",
                         help="show the Python traceback of an unexpected error (any position)")
+    from .errors import note_signal
+
+    note_signal(None)
     old = _signal_handlers()
     args = None
     try:
@@ -341,6 +344,13 @@ def main(argv=None) -> int:
         print(f"interrupted by {name}" + ("; partial results written" if getattr(exc, "partial", None)
                                            is not None else ""), file=sys.stderr)
         return 128 + signum
+    except ArithmeticError as exc:   # overflow of the problem constants for extreme but legal numbers
+        _report(debug)
+        print(f"failed: floating-point {type(exc).__name__} ({_one_line(exc)}) while computing with this "
+              "scenario's numbers: they are too extreme for double precision (e.g. tiny edge weights or "
+              "s1 + s2, a huge schedule constant); no result can be computed (rerun with --debug for the "
+              "traceback)", file=sys.stderr)
+        return 1
     except BrokenPipeError:   # e.g. `dptco regressor ... | head`
         try:
             sys.stdout = open(os.devnull, "w")

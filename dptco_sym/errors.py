@@ -103,8 +103,9 @@ class _Pending:
     signum: int | None = None
 
 
-def note_signal(signum: int) -> None:
-    _Pending.signum = int(signum)
+def note_signal(signum: int | None) -> None:
+    """Record a received signal (None: forget it, at the start of a command)."""
+    _Pending.signum = None if signum is None else int(signum)
 
 
 def as_interrupt(exc: BaseException) -> Interrupted | None:
@@ -114,7 +115,8 @@ def as_interrupt(exc: BaseException) -> Interrupted | None:
         return exc
     if isinstance(exc, KeyboardInterrupt):
         return Interrupted(_Pending.signum or signal.SIGINT)
-    if isinstance(exc, RuntimeError) and "KeyboardInterrupt" in str(exc):
+    if isinstance(exc, RuntimeError) and ("KeyboardInterrupt" in str(exc) or _Pending.signum is not None):
+        # CasADi turns an interrupt inside its call into a RuntimeError (e.g. CV_RHSFUNC_FAIL)
         return Interrupted(_Pending.signum or signal.SIGINT)
     if isinstance(exc, SystemError):   # raised by the handler inside a C extension's callback
         inner = exc.__cause__ or exc.__context__

@@ -63,8 +63,22 @@ class Schedule:
 
     @cached_property
     def tau_of_ell(self) -> sp.Expr:
-        """Solve ln mu(tau) = ell for tau (real branch: ln mu is monotone in tau)."""
+        """Solve ln mu(tau) = ell for tau (real branch: ln mu is monotone in tau).
+
+        ln mu is ``ln c - k ln tau`` (reciprocal, power) or ``1/tau`` (exp); the inverse of that
+        shape is formed directly and confirmed by substituting it back (exact), which stays
+        cheap for any exponent ``m`` (``sympy.solve`` with an exponent such as
+        7123456789/1000000000 does not finish); ``solve`` is the fallback for other shapes."""
         log_mu = sp.expand_log(sp.log(self.mu_of_tau), force=True)
+        k = sp.simplify(-sp.diff(log_mu, _tau) * _tau)     # ln mu = ln c - k ln tau  <=>  k constant
+        if k.is_number and k.is_positive:
+            c0 = sp.simplify(log_mu + k * sp.log(_tau))
+            if c0.is_number:
+                cand = sp.exp((c0 - _ell) / k)
+                if sp.simplify(sp.expand_log(log_mu.subs(_tau, cand), force=True) - _ell) == 0:
+                    return cand
+        if sp.simplify(log_mu - 1 / _tau) == 0:
+            return 1 / _ell
         sols = sp.solve(sp.Eq(log_mu, _ell), _tau)
         sols = [s for s in sols if s.is_real is not False and s.is_positive is not False]
         if len(sols) != 1:
@@ -93,7 +107,9 @@ class Schedule:
         g = self.g_of_tau
         candidates = [g.subs(_tau, T), sp.limit(g, _tau, 0, "+")]
         dg = sp.diff(g, _tau)
-        if dg != 0:
+        # a derivative of known sign on tau > 0 (tau is a positive symbol) has no critical point:
+        # skip solve, which does not finish for exponents such as m = 7123456789/1000000000
+        if dg != 0 and dg.is_positive is None and dg.is_negative is None:
             try:
                 crit = sp.solve(sp.numer(sp.together(dg)), _tau)
             except NotImplementedError:
