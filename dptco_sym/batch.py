@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import copy
 import os
+import sys
 import time
 from concurrent.futures import Executor, ProcessPoolExecutor, as_completed
 from dataclasses import dataclass, field
@@ -19,7 +20,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .jsonio import dumps
+from .errors import as_interrupt
+from .jsonio import append_line_durable, dumps
 
 VARIATIONS = ("initial", "theta", "gains", "none")
 
@@ -107,8 +109,8 @@ def run_batch(runs: list[BatchRun], executor: Executor | None = None, workers: i
     """Run every ``BatchRun``; results stream to ``out/results.jsonl`` in completion order."""
     t0 = time.perf_counter()
     own = executor is None
-    if own:
-        executor = ProcessPoolExecutor(max_workers=workers or os.cpu_count())
+    if own:   # workers ignore SIGINT: the parent stops them (a Ctrl-C reaches the whole process group)
+        executor = ProcessPoolExecutor(max_workers=workers or os.cpu_count(), initializer=_ignore_sigint)
     sink = None
     if out is not None:
         out = Path(out)
@@ -121,6 +123,7 @@ def run_batch(runs: list[BatchRun], executor: Executor | None = None, workers: i
 
         bar = tqdm(total=len(runs), desc="batch", unit="run", file=sys.stderr)
     results = []
+    interrupted = None
     try:
         futures = {executor.submit(run_one, r): r for r in runs}
         for fut in as_completed(futures):
@@ -130,19 +133,51 @@ def run_batch(runs: list[BatchRun], executor: Executor | None = None, workers: i
                 r = futures[fut]
                 doc = {"index": r.index, "label": r.label, "ok": False, "error": f"executor: {exc}", "summary": None}
             results.append(doc)
-            if sink:
-                sink.write(dumps(doc, indent=None) + "\n")
-                sink.flush()
+            if sink:   # whole lines, flushed and synced: a kill never leaves half a line
+                append_line_durable(sink, dumps(doc, indent=None))
             if bar:
                 bar.update()
                 bar.set_postfix(failed=sum(not d["ok"] for d in results))
+    except (KeyboardInterrupt, SystemError) as exc:   # SIGINT/SIGTERM: keep the finished runs
+        interrupted = as_interrupt(exc)
+        if interrupted is None:
+            raise
     finally:
         if bar:
             bar.close()
         if sink:
             sink.close()
         if own:
-            executor.shutdown(cancel_futures=True)
+            if interrupted is not None or sys.exc_info()[0] is not None:
+                _stop_workers(executor)
+            else:
+                executor.shutdown(cancel_futures=True)
     results.sort(key=lambda d: d["index"])
     n_ok = sum(d["ok"] for d in results)
-    return BatchResult(results, time.perf_counter() - t0, n_ok, len(results) - n_ok, str(out) if out else None)
+    res = BatchResult(results, time.perf_counter() - t0, n_ok, len(results) - n_ok, str(out) if out else None)
+    if interrupted is not None:
+        raise interrupted.with_partial(res)
+    return res
+
+
+def _ignore_sigint() -> None:
+    import signal
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)   # not the parent's handler (inherited by fork)
+
+
+def _stop_workers(executor: ProcessPoolExecutor) -> None:
+    """Cancel queued runs and end the running worker processes now (not after their runs)."""
+    procs = list(getattr(executor, "_processes", {}).values())
+    executor.shutdown(wait=False, cancel_futures=True)
+    for proc in procs:
+        try:
+            proc.terminate()
+        except Exception:  # noqa: BLE001 - already gone
+            pass
+    for proc in procs:
+        proc.join(timeout=2.0)
+        if proc.is_alive():
+            proc.kill()
+            proc.join(timeout=2.0)

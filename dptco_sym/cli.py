@@ -165,8 +165,20 @@ def cmd_batch(args) -> int:
     sc = load_scenario(args.scenario)       # validate once up front (exit 2 on a bad file)
     if args.runs < 1:
         raise ScenarioError("<command line>", "--runs", "a positive number of runs", args.runs)
+    from .errors import Interrupted
+    from .jsonio import write_json_atomic
+
     runs = make_runs(sc.raw, args.runs, vary=args.vary, seed=args.seed, spread=args.spread, method=args.method)
-    res = run_batch(runs, workers=args.workers, out=args.out, progress=not args.quiet)
+    try:
+        res = run_batch(runs, workers=args.workers, out=args.out, progress=not args.quiet)
+    except Interrupted as exc:
+        done = exc.partial.results if exc.partial is not None else []
+        write_json_atomic(Path(args.out) / "batch.json", {
+            "incomplete": True, "n_runs": len(runs), "n_done": len(done), "n_ok": sum(d["ok"] for d in done),
+            "message": f"interrupted by {exc.signal_name}; results.jsonl holds the {len(done)} finished runs"})
+        raise
+    write_json_atomic(Path(args.out) / "batch.json", {"incomplete": False, "n_runs": len(runs),
+                                                      "n_done": len(res.results), "n_ok": res.n_ok})
     walls = [d["wall_s"] for d in res.results if d.get("wall_s")]
     print(f"{res.n_ok} of {len(res.results)} runs succeeded ({res.n_failed} failed) in {res.wall_s:.1f} s "
           f"({sum(walls):.1f} s of run time); results in {Path(args.out) / 'results.jsonl'}")
@@ -183,8 +195,23 @@ def cmd_certify(args) -> int:
     if not which or set(which) - set(GAIN_NAMES):
         raise ScenarioError("<command line>", "--frontier-gains", f"a comma-separated subset of {', '.join(GAIN_NAMES)}",
                             args.frontier_gains)
+    from .errors import Interrupted, as_interrupt
+
     system = _load(args.scenario)
-    report = certify(system, frontier_gains=which, progress=not args.quiet and not args.json)
+    try:
+        report = certify(system, frontier_gains=which, progress=not args.quiet and not args.json)
+    except BaseException as exc:   # SIGINT/SIGTERM: a certify.json marked incomplete
+        intr = as_interrupt(exc)
+        if intr is None or not args.out:
+            raise
+        from .jsonio import write_json_atomic
+
+        partial = getattr(intr, "partial", None)
+        doc = {"incomplete": True, "certified": None, "scenario": system.scenario.path,
+               "message": f"interrupted by {intr.signal_name} before the report was complete",
+               "simulation": partial.summary() if hasattr(partial, "summary") else None}
+        write_json_atomic(Path(args.out) / "certify.json", doc)
+        raise intr.with_partial(doc) from None
     if args.out:
         write_report(report, system, Path(args.out))
     if args.json:
@@ -330,6 +357,12 @@ def main(argv=None) -> int:
         return 2
     except ComputationError as exc:
         _report(debug)
+        from .errors import pending_signal
+
+        if pending_signal() is not None:   # the failure is the interrupt (e.g. Ipopt stopped by it)
+            sig = Interrupted(pending_signal())
+            print(f"interrupted by {sig.signal_name}", file=sys.stderr)
+            return sig.exit_code
         print(f"failed: {_one_line(exc.reason)}", file=sys.stderr)
         if exc.partial is not None and getattr(args, "json", False):
             doc = exc.partial.to_dict() if hasattr(exc.partial, "to_dict") else None

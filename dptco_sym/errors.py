@@ -108,6 +108,11 @@ def note_signal(signum: int | None) -> None:
     _Pending.signum = None if signum is None else int(signum)
 
 
+def pending_signal() -> int | None:
+    """The signal noted since the command started, if any."""
+    return _Pending.signum
+
+
 def as_interrupt(exc: BaseException) -> Interrupted | None:
     """The :class:`Interrupted` behind ``exc``: itself, a plain KeyboardInterrupt, or CasADi's
     RuntimeError for an interrupted call; None for any other exception."""
