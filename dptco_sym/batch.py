@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import copy
 import os
-import sys
 import time
 from concurrent.futures import Executor, ProcessPoolExecutor, as_completed
 from dataclasses import dataclass, field
@@ -123,7 +122,7 @@ def run_batch(runs: list[BatchRun], executor: Executor | None = None, workers: i
 
         bar = tqdm(total=len(runs), desc="batch", unit="run", file=sys.stderr)
     results = []
-    interrupted = None
+    interrupted, completed = None, False
     try:
         futures = {executor.submit(run_one, r): r for r in runs}
         for fut in as_completed(futures):
@@ -138,6 +137,7 @@ def run_batch(runs: list[BatchRun], executor: Executor | None = None, workers: i
             if bar:
                 bar.update()
                 bar.set_postfix(failed=sum(not d["ok"] for d in results))
+        completed = True
     except (KeyboardInterrupt, SystemError) as exc:   # SIGINT/SIGTERM: keep the finished runs
         interrupted = as_interrupt(exc)
         if interrupted is None:
@@ -148,7 +148,7 @@ def run_batch(runs: list[BatchRun], executor: Executor | None = None, workers: i
         if sink:
             sink.close()
         if own:
-            if interrupted is not None or sys.exc_info()[0] is not None:
+            if not completed:
                 _stop_workers(executor)
             else:
                 executor.shutdown(cancel_futures=True)

@@ -107,7 +107,9 @@ def write_designed_scenario(sc, result, out: str) -> None:
     doc["gains"] = {"c": g.c, "iota": g.iota, "k1": g.k1.tolist(), "k2": g.k2.tolist(),
                     "sigma": g.sigma.tolist()}
     doc["name"] = f"{sc.name}-designed"
-    Path(out).write_text("# written by dptco design\n" + tomli_w.dumps(doc), encoding="utf-8")
+    from .jsonio import write_text_atomic
+
+    write_text_atomic(out, "# written by dptco design\n" + tomli_w.dumps(doc))
 
 
 def cmd_simulate(args) -> int:

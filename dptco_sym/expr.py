@@ -16,7 +16,7 @@ Limits keep every input cheap and every accepted value a finite real number:
   ``log(0)``, ``sqrt(-1)``, ``9**9**9**9`` or ``exp(exp(exp(exp(10))))`` are refused
   before SymPy ever sees them;
 * exponents: a constant of magnitude at most ``MAX_EXPONENT`` when the base depends on
-  a symbol;
+  a symbol, and at most ``MAX_EXPANDED_TERMS`` terms once expanded (estimated from the tree);
 * the result may not contain ``zoo``, ``oo``, ``nan`` or ``I``; :func:`check_finite_real`
   also evaluates expressions at sample points of their domain.
 """
@@ -40,13 +40,14 @@ ALLOWED_FUNCTIONS = {
     "log": sp.log,
     "sqrt": sp.sqrt,
 }
-RESERVED_NAMES = frozenset(ALLOWED_FUNCTIONS) | {"pi", "E", "I", "oo", "zoo", "nan"}
+RESERVED_NAMES = frozenset(ALLOWED_FUNCTIONS) | {"pi"}
 
 MAX_EXPRESSION_CHARS = 20000   #: characters in one expression
 MAX_NODES = 5000               #: syntax-tree nodes in one expression
 MAX_DEPTH = 200                #: nesting depth of the syntax tree
 MAX_CONSTANT = 1e15            #: magnitude of a literal or a constant subexpression
 MAX_EXPONENT = 16              #: magnitude of an exponent applied to a symbolic base
+MAX_EXPANDED_TERMS = 20000     #: terms of the expanded expression (estimated without expanding)
 
 _FLOAT_FUNCS = {
     "sin": math.sin,
@@ -114,7 +115,36 @@ def parse_expression(text: str, symbols: Mapping[str, sp.Symbol]) -> sp.Expr:
     expr, _value = _convert(tree.body, symbols, text, 0)
     if expr.has(sp.zoo, sp.oo, sp.nan, sp.I) or (expr.is_number and not expr.is_real):
         raise ExpressionError(f"{_shown(text)} is not a finite real number (it simplifies to {expr})")
+    terms = expanded_terms(expr)
+    if terms > MAX_EXPANDED_TERMS:
+        raise ExpressionError(f"{_shown(text)} expands to about {terms:.3g} terms, more than the limit of "
+                              f"{MAX_EXPANDED_TERMS} (the model's symbolic checks expand it)")
     return expr
+
+
+def expanded_terms(expr: sp.Basic) -> float:
+    """An upper estimate of the number of terms of ``sympy.expand(expr)``, computed from the tree
+    without expanding: sums add, products multiply, ``(a_1 + ... + a_t)**e`` gives C(t + e - 1, e)."""
+    cache: dict = {}
+
+    def walk(e) -> float:
+        if e in cache:
+            return cache[e]
+        if e.is_Add:
+            out = sum(walk(a) for a in e.args)
+        elif e.is_Mul:
+            out = 1.0
+            for a in e.args:
+                out *= walk(a)
+        elif e.is_Pow and e.args[1].is_Integer and int(e.args[1]) > 1:
+            t, k = walk(e.args[0]), int(e.args[1])
+            out = float(math.comb(int(min(t, 1e6)) + k - 1, k)) if t > 1 else 1.0
+        else:
+            out = 1.0
+        cache[e] = min(out, 1e300)
+        return cache[e]
+
+    return walk(expr)
 
 
 def _check_constant(value: float | complex, part: str, text: str) -> float:

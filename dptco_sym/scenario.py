@@ -701,6 +701,8 @@ def _parse(data: dict, file: str) -> Scenario:
     root = _Table(file, "", data, ("name", "network", "model", "objective", "schedule", "gains",
                                    "initial", "simulation"))
     name = root.string("name")
+    if len(name) > 200 or not name.isprintable():
+        raise root.err("name", "a printable one-line name of at most 200 characters", name)
     network = _network(root)
     model = _model(root, network.n_agents)
     objective = _objective(root, network.n_agents, model.n)
