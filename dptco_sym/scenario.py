@@ -561,7 +561,7 @@ def _check_custom_expressions(t: _Table, spec: ModelSpec, samples: int = 64) -> 
                     continue
                 base = {x: vals[x] for x in e.free_symbols}
                 a = np.broadcast_to(_eval(e, base), (n_pts * reps,))
-                b = np.broadcast_to(_eval(e, dict(base, **{s: shift[s]})), (n_pts * reps,))
+                b = np.broadcast_to(_eval(e, {**base, s: shift[s]}), (n_pts * reps,))
                 if not np.allclose(a, b, rtol=1e-9, atol=1e-9 * max(1.0, float(np.max(np.abs(a))))):
                     raise t.err("q_bounds", f"a box for the coordinates: mass_matrix[{i}][{j}] depends on "
                                 f"{s.name} other than 2 pi-periodically, so Property 3 (k_mlow I <= M(q) "

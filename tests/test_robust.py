@@ -138,7 +138,7 @@ def test_expression_values_are_unchanged():
 
 @pytest.mark.parametrize("entry,key", [("1e999999*I", "mass_matrix[0][0]"), ("m/0", "mass_matrix[1][1]"),
                                        ("log(0)*m", "mass_matrix[1][1]"), ("sqrt(-1)*m", "mass_matrix[1][1]"),
-                                       ("m*sqrt(th)", "mass_matrix[1][1]"), ("m/(r - 1)", "mass_matrix[1][1]")])
+                                       ("m*sqrt(th)", "mass_matrix[1][1]"), ("m*log(r - 1)", "mass_matrix[1][1]")])
 def test_regressor_refuses_a_mass_matrix_that_is_not_finite_real(tmp_path, entry, key):
     doc = polar_dict()
     M = doc["model"]["mass_matrix"]
