@@ -14,11 +14,27 @@ from pathlib import Path
 from .errors import ComputationError, ModelError, ScenarioError
 
 
+def _symbolic_budget(sc):
+    """The time budget of a custom model's symbolic derivation (built-in models: none)."""
+    from .validate import SYMBOLIC_BUDGET_S, time_budget
+
+    seconds = _SYMBOLIC_BUDGET[0] if sc.model.kind == "custom" else None
+    return time_budget(seconds if seconds is not None else SYMBOLIC_BUDGET_S if sc.model.kind == "custom"
+                       else None, "model: the symbolic derivation of the custom model",
+                       "simplify the mass-matrix expressions, or raise the budget with --symbolic-budget "
+                       "SECONDS (0: none)")
+
+
+_SYMBOLIC_BUDGET = [None]   # set by main() from --symbolic-budget
+
+
 def _load(path: str):
     from .scenario import load_scenario
     from .system import build_system
 
-    return build_system(load_scenario(path))
+    sc = load_scenario(path)
+    with _symbolic_budget(sc):
+        return build_system(sc)
 
 
 def _print_json(doc) -> None:
@@ -34,7 +50,8 @@ def cmd_regressor(args) -> int:
 
     sc = load_scenario(args.scenario)
     try:
-        model, _ = build_model(sc.model)
+        with _symbolic_budget(sc):
+            model, _ = build_model(sc.model)
     except ModelError as exc:
         raise ScenarioError(sc.path, "model", f"a model satisfying Properties 1-2 ({exc})") from None
     if args.format == "json":
@@ -337,6 +354,8 @@ def main(argv=None) -> int:
     parser = build_parser()
     parser.add_argument("--debug", action="store_true",
                         help="show the Python traceback of an unexpected error (any position)")
+    parser.add_argument("--symbolic-budget", type=float, metavar="SECONDS",
+                        help="wall-clock budget of a custom model's symbolic derivation (default 50; 0: none)")
     from .errors import note_signal
 
     note_signal(None)
@@ -347,6 +366,7 @@ def main(argv=None) -> int:
         from .validate import validate_args
 
         validate_args(args)
+        _SYMBOLIC_BUDGET[0] = args.symbolic_budget
         return args.func(args)
     except ScenarioError as exc:
         _report(debug)
@@ -411,6 +431,7 @@ def main(argv=None) -> int:
               "--debug for the traceback)", file=sys.stderr)
         return 1
     finally:
+        _SYMBOLIC_BUDGET[0] = None
         for sig, h in old.items():
             try:
                 signal.signal(sig, h)

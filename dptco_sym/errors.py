@@ -128,3 +128,7 @@ def as_interrupt(exc: BaseException) -> Interrupted | None:
         if inner is not None and inner is not exc:
             return as_interrupt(inner)
     return None
+
+
+class BudgetError(InputError):
+    """An input whose cost exceeds its budget (time, size): refused with the reason (exit code 2)."""

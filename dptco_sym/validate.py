@@ -11,6 +11,7 @@ file and accepts a probe file, a ``--write`` file whose directory exists), and a
 """
 from __future__ import annotations
 
+import contextlib
 import math
 import os
 import re
@@ -181,6 +182,8 @@ def validate_args(args) -> None:
         _finite("--iota", g("iota"), "a value in (2, 100] (DC1)", lo=2.0, hi=100.0)
     _finite("--k2-cap", g("k2_cap"), "a finite cap > 0 on max_i k2 (at most 1e30)", lo=0.0, hi=1e30)
     _integer("--workers", g("workers"), 1, MAX_WORKERS, "worker processes")
+    _finite("--symbolic-budget", g("symbolic_budget"), "a budget in seconds in [0, 1e6] (0: none)", lo=0.0,
+            lo_open=False, hi=1e6)
     if verb == "batch":
         _integer("--runs", g("runs"), 1, MAX_RUNS, "runs")
         _integer("--seed", g("seed"), 0, 2**63 - 1, "a random seed")
@@ -273,3 +276,35 @@ def check_design_settings(s) -> None:
                            "attained)", where=w)
     _finite("tol", s.tol, "a tolerance in (0, 1)", lo=0.0, hi=1.0, hi_open=True)
     _integer("max_iter", s.max_iter, 1, 1_000_000, "Ipopt iterations")
+
+
+# ------------------------------------------------------------------ time budgets
+SYMBOLIC_BUDGET_S = 50.0   #: default wall-clock budget of the symbolic derivation of a custom model
+
+
+@contextlib.contextmanager
+def time_budget(seconds: float | None, what: str, hint: str = ""):
+    """Raise :class:`~dptco_sym.errors.BudgetError` if the block runs longer than ``seconds``.
+
+    For pure-Python work (SymPy): a SIGALRM timer in the main thread; elsewhere, or with
+    ``seconds`` None or <= 0, no budget applies. The previous timer and handler are restored."""
+    import signal
+    import threading
+
+    from .errors import BudgetError
+
+    if not seconds or seconds <= 0 or threading.current_thread() is not threading.main_thread() \
+            or not hasattr(signal, "setitimer"):
+        yield
+        return
+
+    def on_alarm(signum, frame):
+        raise BudgetError(f"{what} exceeded its budget of {seconds:g} s" + (f"; {hint}" if hint else ""))
+
+    old = signal.signal(signal.SIGALRM, on_alarm)
+    signal.setitimer(signal.ITIMER_REAL, seconds)
+    try:
+        yield
+    finally:
+        signal.setitimer(signal.ITIMER_REAL, 0)
+        signal.signal(signal.SIGALRM, old)
