@@ -659,6 +659,12 @@ def _simulation(root: _Table, schedule: ScheduleSpec) -> SimulationSpec:
     # the last pre-T point T + t0 - closest must stay strictly before T + t0 in floating point,
     # with room for the integrator's relative error in the remaining time
     c_lo = closest_lower_bound(T_end)
+    if t.has("closest"):
+        c = t.number("closest", lo=0.0, lo_open=True, hi=schedule.T, hi_open=True)
+        if c < c_lo:
+            raise t.err("closest", f"a distance to T of at least {c_lo:.3g} (64 units in the last place of "
+                        f"T + t0 = {T_end:g}: a smaller one puts the last pre-T point at T itself in floating "
+                        "point)", c)
     return SimulationSpec(
         t_end=t_end,
         rtol=t.number("rtol", 1e-10, lo=1e-15, hi=1e-2),
