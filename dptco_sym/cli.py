@@ -359,6 +359,7 @@ def main(argv=None) -> int:
     from .errors import note_signal
 
     note_signal(None)
+    _one_line_usage_errors(parser)
     old = _signal_handlers()
     args = None
     try:
@@ -437,6 +438,23 @@ def main(argv=None) -> int:
                 signal.signal(sig, h)
             except (ValueError, OSError, TypeError):
                 pass
+
+
+def _one_line_usage_errors(parser: argparse.ArgumentParser) -> None:
+    """argparse's usage errors as one line (exit code 2), naming the verb and pointing at --help."""
+    def make(p):
+        def error(message):
+            print(f"error: <command line>: {p.prog}: {message} (see {p.prog} --help)", file=sys.stderr)
+            raise SystemExit(2)
+        return error
+
+    stack = [parser]
+    while stack:
+        p = stack.pop()
+        p.error = make(p)
+        for action in p._actions:
+            if isinstance(action, argparse._SubParsersAction):
+                stack.extend(action.choices.values())
 
 
 def _report(debug: bool) -> None:

@@ -726,10 +726,14 @@ def load_scenario(path: str | Path) -> Scenario:
     try:
         if path.is_dir():
             raise ScenarioError(str(path), "<file>", "a scenario file; this is a directory")
-        if path.exists() and path.stat().st_size > MAX_FILE_BYTES:
+        if path.exists() and not path.is_file():   # /dev/zero, a FIFO: never read without end
+            raise ScenarioError(str(path), "<file>", "a regular scenario file (not a device or pipe)")
+        with open(path, "rb") as fh:
+            raw = fh.read(MAX_FILE_BYTES + 1)
+        if len(raw) > MAX_FILE_BYTES:
             raise ScenarioError(str(path), "<file>", f"a scenario file of at most {MAX_FILE_BYTES} bytes",
                                 f"{path.stat().st_size} bytes")
-        text = path.read_text(encoding="utf-8")
+        text = raw.decode("utf-8")
     except FileNotFoundError:
         raise ScenarioError(str(path), "<file>", "an existing scenario file; not found") from None
     except (OSError, UnicodeDecodeError) as exc:
