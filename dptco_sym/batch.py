@@ -25,7 +25,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .jsonio import dumps
+from .errors import as_interrupt
+from .jsonio import append_line_durable, dumps
 
 VARIATIONS = ("initial", "theta", "gains", "none")
 
@@ -173,7 +174,8 @@ def run_batch(runs: list[BatchRun], executor=None, workers: int | None = None,
     """Run every ``BatchRun``; records stream to ``out/results.jsonl`` in completion order.
 
     ``executor``: ``None`` (a local process pool of ``workers`` processes, default all cores), any
-    ``concurrent.futures.Executor``, or a ``dask.distributed.Client``.
+    ``concurrent.futures.Executor``, or a ``dask.distributed.Client``. On SIGINT/SIGTERM the finished
+    runs are kept and raised with the interrupt as a partial result.
 
     >>> from concurrent.futures import ThreadPoolExecutor
     >>> from dptco_sym.scenario import builtin_scenario_path, load_scenario
@@ -185,8 +187,8 @@ def run_batch(runs: list[BatchRun], executor=None, workers: int | None = None,
     """
     t0 = time.perf_counter()
     own = executor is None
-    if own:
-        executor = ProcessPoolExecutor(max_workers=workers or os.cpu_count())
+    if own:   # workers ignore SIGINT: the parent stops them (a Ctrl-C reaches the whole process group)
+        executor = ProcessPoolExecutor(max_workers=workers or os.cpu_count(), initializer=_ignore_sigint)
     elif not (isinstance(executor, Executor) or _is_dask_client(executor)):
         raise TypeError("executor must be a concurrent.futures.Executor or a dask.distributed.Client, "
                         f"got {type(executor).__name__}")
@@ -201,7 +203,7 @@ def run_batch(runs: list[BatchRun], executor=None, workers: int | None = None,
 
         bar = tqdm(total=len(runs), desc="batch", unit="run", file=sys.stderr)
     results = []
-    futures: dict = {}
+    interrupted, finished = None, False
     try:
         futures, completed, cancel = _submit_all(executor, runs)
         pending = set(futures)
@@ -215,22 +217,55 @@ def run_batch(runs: list[BatchRun], executor=None, workers: int | None = None,
                     doc = {**r.record(), "ok": False, "error": f"executor: {type(exc).__name__}: {exc}",
                            "summary": None}
                 results.append(doc)
-                if sink:
-                    sink.write(dumps(doc, indent=None) + "\n")
-                    sink.flush()
+                if sink:   # whole lines, flushed and synced: a kill never leaves half a line
+                    append_line_durable(sink, dumps(doc, indent=None))
                 if bar:
                     bar.update()
                     bar.set_postfix(failed=sum(not d["ok"] for d in results))
+            finished = True
         finally:
             if pending:
                 cancel(pending)
+    except (KeyboardInterrupt, SystemError) as exc:   # SIGINT/SIGTERM: keep the finished runs
+        interrupted = as_interrupt(exc)
+        if interrupted is None:
+            raise
     finally:
         if bar:
             bar.close()
         if sink:
             sink.close()
         if own:
-            executor.shutdown(cancel_futures=True)
+            if not finished:
+                _stop_workers(executor)
+            else:
+                executor.shutdown(cancel_futures=True)
     results.sort(key=lambda d: d["index"])
     n_ok = sum(d["ok"] for d in results)
-    return BatchResult(results, time.perf_counter() - t0, n_ok, len(results) - n_ok, str(out) if out else None)
+    res = BatchResult(results, time.perf_counter() - t0, n_ok, len(results) - n_ok, str(out) if out else None)
+    if interrupted is not None:
+        raise interrupted.with_partial(res)
+    return res
+
+
+def _ignore_sigint() -> None:
+    import signal
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)   # not the parent's handler (inherited by fork)
+
+
+def _stop_workers(executor: ProcessPoolExecutor) -> None:
+    """Cancel queued runs and end the running worker processes now (not after their runs)."""
+    procs = list(getattr(executor, "_processes", {}).values())
+    executor.shutdown(wait=False, cancel_futures=True)
+    for proc in procs:
+        try:
+            proc.terminate()
+        except Exception:  # noqa: BLE001 - already gone
+            pass
+    for proc in procs:
+        proc.join(timeout=2.0)
+        if proc.is_alive():
+            proc.kill()
+            proc.join(timeout=2.0)

@@ -26,7 +26,7 @@ import numpy as np
 from .closed_loop import ClosedLoop
 from .design import DesignSettings, design_gains
 from .errors import ComputationError
-from .jsonio import dumps
+from .jsonio import dumps, write_json_atomic, write_text_atomic
 from .linear import late_phase
 from .lyapunov import (LyapunovConstants, LyapunovFunctions, U_matrix, falsify, reachable_basis,
                        symbolic_lyapunov)
@@ -588,7 +588,7 @@ def write_report(report: CertifyReport, system: NetworkedSystem, out: Path) -> P
     if report.sim is not None:
         report.sim.plot(out)
         figs += ["gradient.png", "formation.png"]
-    (out / "certify.json").write_text(dumps(report.to_dict()) + "\n")
+    write_json_atomic(out / "certify.json", report.to_dict())
     sc = system.scenario
     lines = [f"# Certification report: {sc.name}", "",
              f"Scenario `{sc.path}`: N = {system.N}, model `{sc.model.kind}`, schedule `{sc.schedule.kind}`, "
@@ -599,5 +599,5 @@ def write_report(report: CertifyReport, system: NetworkedSystem, out: Path) -> P
     lines += _report_frontier(report.frontier)
     lines += [f"![{fig}]({fig})" for fig in figs]
     path = out / "report.md"
-    path.write_text("\n".join(lines) + "\n")
+    write_text_atomic(path, "\n".join(lines) + "\n")
     return path

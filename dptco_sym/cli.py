@@ -7,6 +7,8 @@ Exit codes: 0 success, 1 failed computation (readable reason; partial results ke
 from __future__ import annotations
 
 import argparse
+import json
+import os
 import sys
 from pathlib import Path
 
@@ -16,11 +18,27 @@ from .errors import ComputationError, ModelError, ScenarioError
 EXIT_NOT_CERTIFIED = 3  #: verify/certify --strict: the verdict is negative
 
 
+def _symbolic_budget(sc):
+    """The time budget of a custom model's symbolic derivation (built-in models: none)."""
+    from .validate import SYMBOLIC_BUDGET_S, time_budget
+
+    seconds = _SYMBOLIC_BUDGET[0] if sc.model.kind == "custom" else None
+    return time_budget(seconds if seconds is not None else SYMBOLIC_BUDGET_S if sc.model.kind == "custom"
+                       else None, "model: the symbolic derivation of the custom model",
+                       "simplify the mass-matrix expressions, or raise the budget with --symbolic-budget "
+                       "SECONDS (0: none)")
+
+
+_SYMBOLIC_BUDGET = [None]   # set by main() from --symbolic-budget
+
+
 def _load(path: str):
     from .scenario import load_scenario
     from .system import build_system
 
-    return build_system(load_scenario(path))
+    sc = load_scenario(path)
+    with _symbolic_budget(sc):
+        return build_system(sc)
 
 
 def _print_json(doc) -> None:
@@ -37,7 +55,8 @@ def cmd_regressor(args) -> int:
 
     sc = load_scenario(args.scenario)
     try:
-        model, _ = build_model(sc.model)
+        with _symbolic_budget(sc):
+            model, _ = build_model(sc.model)
     except ModelError as exc:
         raise ScenarioError(sc.path, "model", f"a model satisfying Properties 1-2 ({exc})") from None
     sys.stdout.write(render(model, args.format))
@@ -116,14 +135,18 @@ def write_designed_scenario(sc, result, out: str) -> None:
         if isinstance(value, list) and not isinstance(gains.get(key), list) and len(set(value)) == 1:
             value = value[0]
         gains[key] = value
+    from .jsonio import write_text_atomic
+
     try:
-        Path(out).write_text(tomlkit.dumps(doc), encoding="utf-8")
+        write_text_atomic(out, tomlkit.dumps(doc))
     except OSError as exc:
         raise ScenarioError(out, "--write", f"a writable path ({exc})") from None
 
 
 def cmd_simulate(args) -> int:
     from .simulate import SimulationSettings, simulate, write_outputs
+
+    from .errors import Interrupted
 
     system = _load(args.scenario)
     t_eval = _parse_t_eval(args.t_eval)
@@ -142,9 +165,9 @@ def cmd_simulate(args) -> int:
     out = Path(args.out)
     try:
         result = simulate(system, settings, t_eval=t_eval)
-    except ComputationError as exc:
+    except (ComputationError, Interrupted) as exc:
         if exc.partial is not None:
-            write_outputs(exc.partial, out)
+            write_outputs(exc.partial, out)   # summary.json says "incomplete": true
             print(f"partial trajectory written to {out}", file=sys.stderr)
         raise
     write_outputs(result, out)
@@ -160,12 +183,9 @@ def _fmt(x) -> str:
 
 
 def _parse_t_eval(text: str | None):
-    if not text:
-        return None
-    try:
-        return sorted(float(x) for x in text.split(",") if x.strip())
-    except ValueError:
-        raise ScenarioError("<command line>", "--t-eval", "comma-separated times, e.g. 0.5,1.0,1.5", text) from None
+    from .validate import parse_t_eval
+
+    return parse_t_eval(text)
 
 
 def cmd_reproduce(args) -> int:
@@ -181,8 +201,20 @@ def cmd_batch(args) -> int:
     sc = load_scenario(args.scenario)       # validate once up front (exit 2 on a bad file)
     if args.runs < 1:
         raise ScenarioError("<command line>", "--runs", "a positive number of runs", args.runs)
+    from .errors import Interrupted
+    from .jsonio import write_json_atomic
+
     runs = make_runs(sc.raw, args.runs, vary=args.vary, seed=args.seed, spread=args.spread, method=args.method)
-    res = run_batch(runs, workers=args.workers, out=args.out, progress=not args.quiet)
+    try:
+        res = run_batch(runs, workers=args.workers, out=args.out, progress=not args.quiet)
+    except Interrupted as exc:
+        done = exc.partial.results if exc.partial is not None else []
+        write_json_atomic(Path(args.out) / "batch.json", {
+            "incomplete": True, "n_runs": len(runs), "n_done": len(done), "n_ok": sum(d["ok"] for d in done),
+            "message": f"interrupted by {exc.signal_name}; results.jsonl holds the {len(done)} finished runs"})
+        raise
+    write_json_atomic(Path(args.out) / "batch.json", {"incomplete": False, "n_runs": len(runs),
+                                                      "n_done": len(res.results), "n_ok": res.n_ok})
     walls = [d["wall_s"] for d in res.results if d.get("wall_s")]
     print(f"{res.n_ok} of {len(res.results)} runs succeeded ({res.n_failed} failed) in {res.wall_s:.1f} s "
           f"({sum(walls):.1f} s of run time); results in {Path(args.out) / 'results.jsonl'}")
@@ -199,8 +231,23 @@ def cmd_certify(args) -> int:
     if not which or set(which) - set(GAIN_NAMES):
         raise ScenarioError("<command line>", "--frontier-gains", f"a comma-separated subset of {', '.join(GAIN_NAMES)}",
                             args.frontier_gains)
+    from .errors import Interrupted, as_interrupt
+
     system = _load(args.scenario)
-    report = certify(system, frontier_gains=which, progress=not args.quiet and not args.json)
+    try:
+        report = certify(system, frontier_gains=which, progress=not args.quiet and not args.json)
+    except BaseException as exc:   # SIGINT/SIGTERM: a certify.json marked incomplete
+        intr = as_interrupt(exc)
+        if intr is None or not args.out:
+            raise
+        from .jsonio import write_json_atomic
+
+        partial = getattr(intr, "partial", None)
+        doc = {"incomplete": True, "certified": None, "scenario": system.scenario.path,
+               "message": f"interrupted by {intr.signal_name} before the report was complete",
+               "simulation": partial.summary() if hasattr(partial, "summary") else None}
+        write_json_atomic(Path(args.out) / "certify.json", doc)
+        raise intr.with_partial(doc) from None
     if args.out:
         write_report(report, system, Path(args.out))
     if args.json:
@@ -350,25 +397,152 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+def _one_line(exc: BaseException) -> str:
+    text = " ".join(str(exc).split())
+    return text if len(text) <= 2000 else text[:1997] + "..."
+
+
+def _signal_handlers():
+    """SIGINT and SIGTERM raise :class:`Interrupted` (a KeyboardInterrupt) in the main thread, so
+    every verb stops at its next Python-level check, writes what it has, and exits 128 + signal."""
+    import signal
+
+    from .errors import Interrupted, note_signal
+
+    def handler(signum, frame):
+        note_signal(signum)
+        raise Interrupted(signum)
+
+    old = {}
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        try:
+            old[sig] = signal.signal(sig, handler)
+        except (ValueError, OSError):   # not the main thread: keep Python's defaults
+            pass
+    return old
+
+
 def main(argv=None) -> int:
+    """Run one verb. Exit codes: 0 success, 1 failed computation or internal error, 2 bad input,
+    130 / 143 interrupted by SIGINT / SIGTERM (partial results written where the verb has any)."""
+    import signal
+
+    from .errors import InputError, Interrupted, interrupt_signal
+
+    argv = list(sys.argv[1:] if argv is None else argv)
+    debug = "--debug" in argv
+    argv = [a for a in argv if a != "--debug"]
     parser = build_parser()
-    args = parser.parse_args(argv)
+    parser.add_argument("--debug", action="store_true",
+                        help="show the Python traceback of an unexpected error (any position)")
+    parser.add_argument("--symbolic-budget", type=float, metavar="SECONDS",
+                        help="wall-clock budget of a custom model's symbolic derivation (default 50; 0: none)")
+    from .errors import note_signal
+
+    note_signal(None)
+    _one_line_usage_errors(parser)
+    old = _signal_handlers()
+    args = None
     try:
+        args = parser.parse_args(argv)
+        from .validate import validate_args
+
+        validate_args(args)
+        _SYMBOLIC_BUDGET[0] = args.symbolic_budget
         return args.func(args)
     except ScenarioError as exc:
-        print(f"error: {exc}", file=sys.stderr)
+        _report(debug)
+        print(f"error: {_one_line(exc)}", file=sys.stderr)
+        return 2
+    except (InputError, ModelError) as exc:   # no file in the message: name the scenario
+        _report(debug)
+        where = getattr(args, "scenario", None) or "<input>"
+        print(f"error: {where}: {_one_line(exc)}", file=sys.stderr)
         return 2
     except ComputationError as exc:
-        print(f"failed: {exc.reason}", file=sys.stderr)
+        _report(debug)
+        from .errors import pending_signal
+
+        if pending_signal() is not None:   # the failure is the interrupt (e.g. Ipopt stopped by it)
+            sig = Interrupted(pending_signal())
+            print(f"interrupted by {sig.signal_name}", file=sys.stderr)
+            return sig.exit_code
+        print(f"failed: {_one_line(exc.reason)}", file=sys.stderr)
         if exc.partial is not None and getattr(args, "json", False):
             doc = exc.partial.to_dict() if hasattr(exc.partial, "to_dict") else None
             if doc is not None:
                 doc["error"] = exc.reason
                 _print_json(doc)
         return 1
-    except KeyboardInterrupt:
-        print("interrupted", file=sys.stderr)
-        return 130
+    except KeyboardInterrupt as exc:
+        signum = interrupt_signal(exc)
+        name = signal.Signals(signum).name if signum in signal.Signals._value2member_map_ else str(signum)
+        _report(debug)
+        print(f"interrupted by {name}" + ("; partial results written" if getattr(exc, "partial", None)
+                                           is not None else ""), file=sys.stderr)
+        return 128 + signum
+    except ArithmeticError as exc:   # overflow of the problem constants for extreme but legal numbers
+        _report(debug)
+        print(f"failed: floating-point {type(exc).__name__} ({_one_line(exc)}) while computing with this "
+              "scenario's numbers: they are too extreme for double precision (e.g. tiny edge weights or "
+              "s1 + s2, a huge schedule constant); no result can be computed (rerun with --debug for the "
+              "traceback)", file=sys.stderr)
+        return 1
+    except BrokenPipeError:   # e.g. `dptco regressor ... | head`
+        try:
+            sys.stdout = open(os.devnull, "w")
+        except OSError:
+            pass
+        return 1
+    except SystemExit:
+        raise
+    except MemoryError:
+        _report(debug)
+        print("failed: out of memory (reduce the problem size; rerun with --debug for the traceback)",
+              file=sys.stderr)
+        return 1
+    except BaseException as exc:   # a bug nobody found yet: still one line and exit 1
+        _report(debug)
+        from .errors import as_interrupt
+
+        intr = as_interrupt(exc)
+        if intr is not None:   # the signal surfaced through a C extension as a SystemError
+            print(f"interrupted by {intr.signal_name}", file=sys.stderr)
+            return intr.exit_code
+        print(f"internal error: {type(exc).__name__}: {_one_line(exc)} (this is a bug in dptco; rerun with "
+              "--debug for the traceback)", file=sys.stderr)
+        return 1
+    finally:
+        _SYMBOLIC_BUDGET[0] = None
+        for sig, h in old.items():
+            try:
+                signal.signal(sig, h)
+            except (ValueError, OSError, TypeError):
+                pass
+
+
+def _one_line_usage_errors(parser: argparse.ArgumentParser) -> None:
+    """argparse's usage errors as one line (exit code 2), naming the verb and pointing at --help."""
+    def make(p):
+        def error(message):
+            print(f"error: <command line>: {p.prog}: {message} (see {p.prog} --help)", file=sys.stderr)
+            raise SystemExit(2)
+        return error
+
+    stack = [parser]
+    while stack:
+        p = stack.pop()
+        p.error = make(p)
+        for action in p._actions:
+            if isinstance(action, argparse._SubParsersAction):
+                stack.extend(action.choices.values())
+
+
+def _report(debug: bool) -> None:
+    if debug:
+        import traceback
+
+        traceback.print_exc(file=sys.stderr)
 
 
 if __name__ == "__main__":  # pragma: no cover

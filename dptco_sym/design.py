@@ -52,6 +52,11 @@ class DesignSettings:
         if self.conditions not in CONDITIONS:
             raise ValueError(f"conditions must be one of {CONDITIONS}, got {self.conditions!r}")
 
+    def __post_init__(self):
+        from .validate import check_design_settings
+
+        check_design_settings(self)   # SettingError (exit 2) naming the field and its flag
+
 
 @dataclass(frozen=True)
 class DesignResult:
