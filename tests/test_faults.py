@@ -2,6 +2,7 @@
 128 + signal; every output file is written atomically."""
 from __future__ import annotations
 
+import importlib
 import json
 import os
 import signal
@@ -68,7 +69,7 @@ def test_signal_halfway_through_simulate_leaves_a_loadable_partial_result(tmp_pa
 
 
 def test_interrupt_inside_the_segment_loop_keeps_the_segments_done(paper_system, monkeypatch):
-    import dptco_sym.simulate as sim
+    sim = importlib.import_module("dptco_sym.simulate")
     from dptco_sym.errors import Interrupted
 
     calls = {"n": 0}

@@ -2,6 +2,7 @@
 the corrected ones are in test_certificate.py)."""
 from __future__ import annotations
 
+import importlib
 import json
 import math
 from fractions import Fraction
@@ -261,7 +262,7 @@ def test_failed_design_solve_raises_with_status_and_partial(paper_system):
 
 
 def test_design_cli_failure_exits_1(monkeypatch, capsys):
-    import dptco_sym.design as design_mod
+    design_mod = importlib.import_module("dptco_sym.design")
     from dptco_sym import cli
 
     real = design_mod.DesignSettings
