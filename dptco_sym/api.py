@@ -10,6 +10,7 @@ a :class:`SimulationResult` with ``success = False``, a :class:`Status` and a re
 from __future__ import annotations
 
 import enum
+import functools
 import json
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -474,10 +475,15 @@ def regressor(scenario, format: str = "json"):
         model, _ = build_model(sc.model)
     except ModelError as exc:
         raise ScenarioError(sc.path, "model", f"a model satisfying Properties 1-2 ({exc})") from None
+    if hasattr(model, "export_json"):   # exports as ELModel methods
+        export = getattr(model, f"export_{format}")
+    else:                               # exports as functions of dptco_sym.export
+        from . import export as exports
+
+        export = functools.partial(getattr(exports, f"export_{format}"), model)
     if format == "json":
-        return json.loads(model.export_json())
-    return {"latex": model.export_latex, "c": model.export_c, "python": model.export_python,
-            "casadi": model.export_casadi}[format]()
+        return json.loads(export())
+    return export()
 
 
 def load_result(out_dir: str | Path) -> SimulationResult:
