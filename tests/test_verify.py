@@ -101,9 +101,9 @@ def test_design_paper_passes_independent_recheck_and_hand_optimum(tmp_path):
     assert max(g["k2"]) == pytest.approx(hand_optimum_k2(pc, 0.01), rel=5e-3)
     assert max(g["k2"]) <= hand_optimum_k2(pc, 0.01) * (1 + 1e-9)  # the NLP is at least as good
     assert 1e17 < max(g["k2"]) < 1e19 and 1e8 < g["k1"][0] < 1e10
-    # --write gives a scenario whose gains verify as certified
+    # --write gives a scenario whose gains pass the printed conditions (identical agents: one value)
     written = tomllib.loads(out.read_text())
-    assert written["gains"]["k2"] == pytest.approx(g["k2"])
+    assert written["gains"]["k2"] == pytest.approx(g["k2"][0]) and len(set(g["k2"])) == 1
     assert run_json("verify", out, "--json")["paper_certified"] is True
 
 
