@@ -183,7 +183,7 @@ def scaling_case(N: int, jit: bool, linear_solver: str, newton_scheme: str = "au
     from dptco_sym.errors import ComputationError
     from dptco_sym.linear import late_phase_rate
     from dptco_sym.scenario import parse_scenario
-    from dptco_sym.simulate import (SimulationSettings, _cvodes, agent_block_jacobian, newton_scheme_for,
+    from dptco_sym.simulate import (SimulationSettings, newton_scheme_for, scaled_integrator,
                                     scaled_segment_rhs, simulate)
     from dptco_sym.system import build_system
 
@@ -192,13 +192,13 @@ def scaling_case(N: int, jit: bool, linear_solver: str, newton_scheme: str = "au
     cl = ClosedLoop(system)
     settings = SimulationSettings(t_end=system.schedule.T + 0.5, jit=jit, linear_solver=linear_solver,
                                   newton_scheme=newton_scheme, closest=closest)
-    X, dS, rhs = scaled_segment_rhs(cl)   # the expression simulate() integrates
-    scheme = newton_scheme_for(settings, X.numel(), True)
+    scheme = newton_scheme_for(settings, cl.layout.n_scaled, True)
     if scheme.startswith("block") or jit:   # compile now, so that build and integration stay apart
-        _cvodes("scaled_cvodes", rhs, X, dS, settings, np.array([1.0]), owner=cl.layout.scaled_owner())
+        scaled_integrator(cl, settings, np.array([1.0]))
     build = time.perf_counter() - t0
-    J = ca.jacobian(rhs, X)   # diagnostics, outside the build time
-    block_nnz = agent_block_jacobian(rhs, X, cl.layout.scaled_owner()).nnz()
+    X, dS, rhs = scaled_segment_rhs(cl)   # diagnostics, outside the build time
+    J = ca.jacobian(rhs, X)
+    block_nnz = cl.scaled_block_pattern()[0].nnz()
     rate = late_phase_rate(cl)
     t0 = time.perf_counter()
     try:

@@ -207,6 +207,161 @@ class ClosedLoop:
         X = ca.SX.sym("X", self.layout.n_scaled)
         return ca.Function("scaled_rhs", [X], [self._scaled_rhs(X)], ["X"], ["dXds"])
 
+    # ------------------------------------------------- scaled, mapped over agents
+    @cached_property
+    def _agent_scaled(self) -> tuple[ca.Function, ca.Function, ca.Sparsity]:
+        """One agent's rows of the scaled loop, ``f_a(x_i, nbr_i, ell, m, par_i) -> dx_i/ds``, and the
+        nonzeros of its Jacobian in ``(x_i, ell, m)`` with their sparsity.
+
+        ``x_i = [e~_varpi^i; e~_v^i; e~_s1^i; e~_s2^i; theta_hat^i]``, ``nbr_i = sum_j w_ij X_r^j`` (the
+        neighbours' part of the Laplacian term, so ``(L X_r)_i = deg_i X_r^i - nbr_i``) and ``par_i`` the
+        agent's data ``[k1, k2, sigma, deg, z* + omega^i, theta^i, nonzeros of H^i]``. Formulated once for every N;
+        the agents differ only in ``par_i``. Same equations as :meth:`_scaled_rhs`."""
+        g = self.gains
+        n, p = self.layout.n, self.layout.p
+        xi = ca.SX.sym("x_i", 4 * n + p)
+        nbr = ca.SX.sym("nbr", n)
+        ell = ca.SX.sym("ell")
+        m = ca.SX.sym("m", n)
+        Hsp = self._hessian_sparsity
+        par = ca.SX.sym("par", 4 + n + p + Hsp.nnz())
+        evi, eVi, e1i, e2i, thi = xi[0:n], xi[n:2 * n], xi[2 * n:3 * n], xi[3 * n:4 * n], xi[4 * n:]
+        k1, k2, sg, deg = par[0], par[1], par[2], par[3]
+        q_ref, th_true = par[4:4 + n], par[4 + n:4 + n + p]
+        H = ca.SX(Hsp, par[4 + n + p:])
+        gg = self.system.schedule.casadi_g_of_ell(ell)
+        inv_mu_iota = ca.exp(-g.iota * ell)
+        inv_mu = ca.exp(-ell)
+        Xri = evi + e1i
+        LXi = deg * Xri - nbr
+        D = -g.c * (LXi + eVi + ca.mtimes(H, Xri))
+        qd_hat = e2i - k1 * e1i
+        qi = q_ref + inv_mu_iota * Xri
+        qdi = ca.exp((1 - g.iota) * ell) * qd_hat
+        zh1 = ((g.iota - 1) * gg + k1) * qd_hat + g.iota * k1 * gg * e1i
+        Om_hat = self._Omega(qi, qdi, zh1, inv_mu * (k1 * e1i))
+        Mi = self._M(qi, th_true)
+        Ci = self._C(qi, qdi, th_true)
+        force = -k2 * e2i + ca.mtimes(Om_hat, th_true - thi) - inv_mu * ca.mtimes(Ci, e2i)
+        dx = ca.vertcat(g.iota * gg * evi + D, g.iota * gg * (eVi - m) + g.c * LXi,
+                        g.iota * gg * e1i + e2i - k1 * e1i - D, ca.solve(Mi, force) - k1 * D,
+                        2 * ca.mtimes(Om_hat.T, e2i) - sg * thi)
+        args, names = [xi, nbr, ell, m, par], ["x_i", "nbr", "ell", "m", "par"]
+        f = ca.Function("scaled_agent", args, [dx], names, ["dx_i"])
+        J = ca.jacobian(dx, ca.vertcat(xi, ell, m))
+        jf = ca.Function("scaled_agent_jac", args, [J.nz[:]], names, ["jac_nz"])
+        return f, jf, J.sparsity()
+
+    @cached_property
+    def _hessian_sparsity(self) -> ca.Sparsity:
+        """Union of the objective Hessians' nonzero patterns (the gradient difference is H^i x)."""
+        nzH = np.any(self.system.objective.hessians() != 0, axis=0)
+        r, c = np.nonzero(nzH)
+        return ca.Sparsity.triplet(self.layout.n, self.layout.n, r.tolist(), c.tolist())
+
+    @cached_property
+    def _agent_data(self) -> dict:
+        """Per-agent parameter columns, the weighted adjacency (A kron I_n) and the state permutation."""
+        L, g = self.layout, self.gains
+        N, n, p = L.N, L.n, L.p
+        rows, cols, vals = [], [], []
+        deg = np.zeros(N)
+        for i, j, w in self.system.graph.edges:
+            if i == j:
+                continue   # a self-loop adds nothing to L
+            deg[i] += w
+            deg[j] += w
+            for k in range(n):
+                rows += [i * n + k, j * n + k]
+                cols += [j * n + k, i * n + k]
+                vals += [w, w]
+        # duplicate (i, j) entries of parallel edges add up
+        acc = {}
+        for r, c, v in zip(rows, cols, vals):
+            acc[(r, c)] = acc.get((r, c), 0.0) + v
+        keys = sorted(acc, key=lambda rc: (rc[1], rc[0]))
+        A_kron = ca.DM(ca.Sparsity.triplet(N * n, N * n, [k[0] for k in keys], [k[1] for k in keys]),
+                       [acc[k] for k in keys]) if keys else ca.DM(N * n, N * n)
+        H = self.system.objective.hessians()
+        Hr, Hc = (np.asarray(a) for a in self._hessian_sparsity.get_triplet())
+        P = np.column_stack([np.concatenate([[g.k1[i], g.k2[i], g.sigma[i], deg[i]],
+                                             self.z_star + self.offsets[i], self.system.theta[i],
+                                             H[i][Hr, Hc]]) for i in range(N)])
+        sl = L.scaled_slices()
+        # global index of local state k of agent i (x_i = [e_varpi; e_v; e_s1; e_s2; theta_hat])
+        loc = np.zeros((4 * n + p + 1 + n, N), dtype=int)
+        for b, key in enumerate(("e_varpi", "e_v", "e_s1", "e_s2")):
+            loc[b * n:(b + 1) * n] = sl[key].start + np.arange(N)[None, :] * n + np.arange(n)[:, None]
+        loc[4 * n:4 * n + p] = sl["theta_hat"].start + np.arange(N)[None, :] * p + np.arange(p)[:, None]
+        loc[4 * n + p] = sl["ell"].start
+        loc[4 * n + p + 1:] = sl["m"].start + np.arange(n)[:, None]
+        return {"A_kron": A_kron, "P": ca.DM(P), "loc": loc}
+
+    def _agent_inputs(self, X):
+        L = self.layout
+        N, n, p = L.N, L.n, L.p
+        sl = L.scaled_slices()
+        Xa = ca.vertcat(*[ca.reshape(X[sl[k]], n, N) for k in ("e_varpi", "e_v", "e_s1", "e_s2")],
+                        ca.reshape(X[sl["theta_hat"]], p, N))
+        Xr = X[sl["e_varpi"]] + X[sl["e_s1"]]
+        nbr = ca.reshape(ca.mtimes(self._agent_data["A_kron"], Xr), n, N)
+        return Xa, nbr, X[sl["ell"]], X[sl["m"]], self._agent_data["P"]
+
+    def scaled_mapped(self, X: ca.MX) -> ca.MX:
+        """dX/ds as an MX expression: the per-agent function applied over the agents with ``map``, the
+        graph coupling (A kron I_n) X_r and the mean of e~_v as sparse products outside it. Its size, and
+        the C generated from it, do not grow with N. Same equations as :attr:`scaled`."""
+        L, g = self.layout, self.gains
+        N, n, p = L.N, L.n, L.p
+        sl = L.scaled_slices()
+        f, _, _ = self._agent_scaled
+        Xa, nbr, ell, m, P = self._agent_inputs(X)
+        out = f.map(N, "serial")(Xa, nbr, ell, m, P)
+        gg = self.system.schedule.casadi_g_of_ell(ell)
+        mean_eV = ca.mtimes(ca.reshape(X[sl["e_v"]], n, N), ca.DM.ones(N)) / N
+        blocks = [ca.vec(out[b * n:(b + 1) * n, :]) for b in range(4)] + [ca.vec(out[4 * n:, :])]
+        return ca.vertcat(*blocks, gg, (g.iota * gg + 1) * (mean_eV - m))
+
+    def scaled_block_pattern(self) -> tuple[ca.Sparsity, np.ndarray, np.ndarray]:
+        """Sparsity of the per-agent block Jacobian (each agent's own entries, its columns of the shared
+        ell and m, the diagonal) and, for the agents' nonzeros in ``vec`` order, their nonzero index;
+        plus the nonzero index of the shared states' diagonal."""
+        _, _, spJ = self._agent_scaled
+        loc = self._agent_data["loc"]
+        N, n, p = self.layout.N, self.layout.n, self.layout.p
+        nx = 4 * n + p
+        r_loc, c_loc = (np.asarray(a) for a in spJ.get_triplet())
+        rows = loc[r_loc[:, None], np.arange(N)[None, :]].T.ravel()   # agent-major, local nz order
+        cols = loc[c_loc[:, None], np.arange(N)[None, :]].T.ravel()
+        n_all = self.layout.n_scaled
+        sp = ca.Sparsity.triplet(n_all, n_all, rows.tolist(), cols.tolist()) + ca.Sparsity.diag(n_all)
+        shared = np.arange(nx * N, n_all)
+        rr, cc = (np.asarray(a) for a in sp.get_triplet())
+        key = cc * n_all + rr          # column-major: increasing in nonzero order
+        nz_of = lambda r, c: np.searchsorted(key, c * n_all + r)
+        return sp, nz_of(rows, cols), nz_of(shared, shared)
+
+    def scaled_block_jacobian(self, X: ca.MX, pattern=None) -> ca.MX:
+        """The per-agent block diagonal of d(dX/ds)/dX (the graph couplings and the mean's row dropped),
+        assembled from the mapped per-agent Jacobian: the Newton matrix of the block schemes."""
+        L, g = self.layout, self.gains
+        N, n = L.N, L.n
+        _, jf, _ = self._agent_scaled
+        sp, nz_agents, nz_shared = pattern or self.scaled_block_pattern()
+        Xa, nbr, ell, m, P = self._agent_inputs(X)
+        vals = ca.vec(jf.map(N, "serial")(Xa, nbr, ell, m, P))
+        e = ca.SX.sym("ell")
+        g_sx = self.system.schedule.casadi_g_of_ell(e)
+        dg = ca.Function("dg", [e], [ca.jacobian(g_sx, e), -(g.iota * g_sx + 1)])
+        dg_ell, d_m = dg(ell)
+        order = np.argsort(np.concatenate([nz_agents, nz_shared]))
+        full = ca.vertcat(vals, dg_ell, ca.repmat(d_m, n, 1))
+        if len(order) != sp.nnz():   # diagonal entries that no formula reaches are zero
+            missing = np.setdiff1d(np.arange(sp.nnz()), np.concatenate([nz_agents, nz_shared]))
+            full = ca.vertcat(full, ca.MX.zeros(len(missing)))
+            order = np.argsort(np.concatenate([nz_agents, nz_shared, missing]))
+        return ca.MX(sp, full[order.tolist()])
+
     @cached_property
     def scaled_free_q(self) -> ca.Function:
         """F(X, q) -> (dX/ds, dq/ds) with the positions q as an independent input;

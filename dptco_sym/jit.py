@@ -76,22 +76,31 @@ def compiled(f: ca.Function, compiler: str | None = None, with_jacobian: bool = 
 
 
 def _renamed(f: ca.Function, name: str) -> ca.Function:
-    return ca.Function(name, f.sx_in(), f.call(f.sx_in()), f.name_in(), f.name_out())
+    args = f.sx_in() if f.is_a("SXFunction") else f.mx_in()
+    return ca.Function(name, args, f.call(args), f.name_in(), f.name_out())
 
 
-def compiled_with_jacobian(f: ca.Function, jacobian: ca.SX,
-                           compiler: str | None = None) -> ca.Function:
-    """``f(x, p)`` (SX, one output) compiled with ``jacobian`` (SX in f's inputs, d out / d x) as the
-    Jacobian CasADi differentiates with, and f's exact forward derivative for single directions.
+def compiled_with_jacobian(f: ca.Function, jacobian, compiler: str | None = None) -> ca.Function:
+    """``f(x, p)`` (one output) compiled with ``jacobian`` (d out / d x: an SX expression in f's inputs
+    when f is an SX function, or a Function of ``(x, p)``) as the Jacobian CasADi differentiates with,
+    and f's exact forward derivative for single directions.
 
     CasADi uses ``fwd1_<name>`` for one forward direction and ``jac_<name>`` when more directions
     are requested at once (Jacobian assembly), because ``jac_penalty * nnz_in`` lies between 1 and 2
     and ``ad_weight = 0``; ``jac_<name>``'s sparsity is the one CasADi propagates. So CVODES'
     Jacobian-vector products are exact while its Newton matrix is ``jacobian``.
     """
-    x, p = f.sx_in()
-    out = ca.SX.sym("out", f.sparsity_out(0))
-    jac = ca.Function("jac_" + f.name(), [x, p, out], [jacobian, ca.SX(f.numel_out(0), p.numel())],
+    if isinstance(jacobian, ca.Function):
+        x, p = f.mx_in()
+        J = jacobian(x, p)
+        out = ca.MX.sym("out", f.sparsity_out(0))
+        zero = ca.MX(f.numel_out(0), p.numel())
+    else:
+        x, p = f.sx_in()
+        J = jacobian
+        out = ca.SX.sym("out", f.sparsity_out(0))
+        zero = ca.SX(f.numel_out(0), p.numel())
+    jac = ca.Function("jac_" + f.name(), [x, p, out], [J, zero],
                       [*f.name_in(), "out_" + f.name_out(0)],
                       [f"jac_{f.name_out(0)}_{f.name_in(0)}", f"jac_{f.name_out(0)}_{f.name_in(1)}"])
     fwd = _renamed(f.forward(1), "fwd1_" + f.name())

@@ -233,27 +233,11 @@ def agent_block_jacobian(rhs_expr, x, owner: np.ndarray):
     return ca.project(J, pattern)
 
 
-def _cvodes(name: str, rhs_expr, x, p, settings: SimulationSettings, grid: np.ndarray, t=None,
-            owner: np.ndarray | None = None) -> ca.Function:
+def _cvodes(name: str, rhs_expr, x, p, settings: SimulationSettings, grid: np.ndarray, t=None) -> ca.Function:
     """CVODES (BDF, Newton, AD Jacobian) on a normalised segment [0, 1] with outputs at ``grid``;
-    with ``settings.jit`` the vector field and its Jacobian are compiled C (cached by hash).
-    ``owner`` (agent of each state) enables the block schemes."""
-    scheme = newton_scheme_for(settings, x.numel(), owner is not None and t is None)
+    with ``settings.jit`` the vector field and its Jacobian are compiled C (cached by hash)."""
+    scheme = newton_scheme_for(settings, x.numel(), False)
     opts = _cvodes_options(settings, scheme)
-    if scheme.startswith("block"):
-        from .jit import compiled_with_jacobian
-
-        J_block = agent_block_jacobian(rhs_expr, x, owner)
-        ext = compiled_with_jacobian(ca.Function(name + "_rhs", [x, p], [rhs_expr], ["x", "p"], ["ode"]),
-                                     J_block)
-        xm, pm = ca.MX.sym("x", x.numel()), ca.MX.sym("p", p.numel())
-        F = ca.integrator(name, "cvodes", {"x": xm, "p": pm, "ode": ext(xm, pm)}, 0.0, list(grid), opts)
-        assembled = F.get_function("jacF").sparsity_out(0)
-        if assembled != J_block.sparsity():
-            raise ComputationError(f"{scheme} Newton: CasADi {ca.__version__} assembled a Jacobian with "
-                                   f"{assembled.nnz()} entries instead of the block pattern's "
-                                   f"{J_block.nnz()}; use newton_scheme direct or gmres")
-        return F
     if settings.jit:
         from .jit import compiled, dae_function
 
@@ -263,6 +247,43 @@ def _cvodes(name: str, rhs_expr, x, p, settings: SimulationSettings, grid: np.nd
         if t is not None:
             dae["t"] = t
     return ca.integrator(name, "cvodes", dae, 0.0, list(grid), opts)
+
+
+def _cvodes_block(cl: ClosedLoop, settings: SimulationSettings, grid: np.ndarray, scheme: str) -> ca.Function:
+    """CVODES on the scaled segment ``dS F(rho Y) / rho`` with the block Newton schemes.
+
+    The vector field is the mapped per-agent formulation (:meth:`ClosedLoop.scaled_mapped`) and the
+    Newton matrix its per-agent block diagonal (:meth:`ClosedLoop.scaled_block_jacobian`), compiled
+    together with the exact forward derivative (:func:`jit.compiled_with_jacobian`): the generated C
+    and its compile time do not grow with N."""
+    from .jit import compiled_with_jacobian
+
+    nx = cl.layout.n_scaled
+    Y, par = ca.MX.sym("x", nx), ca.MX.sym("p", 2)
+    f = ca.Function("scaled_map_rhs", [Y, par], [par[0] * cl.scaled_mapped(par[1] * Y) / par[1]],
+                    ["x", "p"], ["ode"])
+    pattern = cl.scaled_block_pattern()
+    Jf = ca.Function("scaled_map_block", [Y, par], [par[0] * cl.scaled_block_jacobian(par[1] * Y, pattern)])
+    ext = compiled_with_jacobian(f, Jf)
+    xm, pm = ca.MX.sym("x", nx), ca.MX.sym("p", 2)
+    F = ca.integrator("scaled_cvodes", "cvodes", {"x": xm, "p": pm, "ode": ext(xm, pm)}, 0.0, list(grid),
+                      _cvodes_options(settings, scheme))
+    assembled = F.get_function("jacF").sparsity_out(0)
+    if assembled != pattern[0]:
+        raise ComputationError(f"{scheme} Newton: CasADi {ca.__version__} assembled a Jacobian with "
+                               f"{assembled.nnz()} entries instead of the block pattern's "
+                               f"{pattern[0].nnz()}; use newton_scheme direct or gmres")
+    return F
+
+
+def scaled_integrator(cl: ClosedLoop, settings: SimulationSettings, grid: np.ndarray) -> ca.Function:
+    """The normalised-segment integrator of the scaled method, parameters ``(dS, rho)``: the SX
+    formulation with a direct or matrix-free Newton scheme, the mapped one with the block schemes."""
+    scheme = newton_scheme_for(settings, cl.layout.n_scaled, True)
+    if scheme.startswith("block"):
+        return _cvodes_block(cl, settings, grid, scheme)
+    Xs, dS, rhs = scaled_segment_rhs(cl)
+    return _cvodes("scaled_cvodes", rhs, Xs, dS, settings, grid)
 
 
 def _accumulate(stats: dict, new: dict) -> None:
@@ -374,9 +395,7 @@ def _run_scaled(cl: ClosedLoop, settings: SimulationSettings, t_eval_pre) -> dic
     tau_b = tau_b[(tau_b > tau_stop) & (tau_b < sch.T)]
     bounds = _segments(0.0, s_stop, s_user + [float(x) for x in sch.s_of_remaining(tau_b)], settings.segments)
     K = settings.points_per_segment
-    Xs, dS, rhs = scaled_segment_rhs(cl)
-    F = _cvodes("scaled_cvodes", rhs, Xs, dS, settings, np.linspace(0, 1, K + 1)[1:],
-                owner=cl.layout.scaled_owner())
+    F = scaled_integrator(cl, settings, np.linspace(0, 1, K + 1)[1:])
     ell_slice = cl.layout.scaled_slices()["ell"]
     where = lambda a, b, x: (f"in the mu-clock segment s in [{a:.6g}, {b:.6g}] "
                              f"(T - t = {float(sch.tau_from_ell(x[ell_slice][0])):.3g})")

@@ -127,18 +127,21 @@ def _circulant4(N: int):
 @pytest.mark.skipif(shutil.which("gcc") is None, reason="gcc not installed")
 def test_block_newton_jacobian_is_the_agent_block_and_products_are_exact(tmp_path, monkeypatch):
     """The block schemes rely on CasADi assembling jac_<name> for the Newton matrix while using the
-    exact forward derivative for single directions; check both numerically against the SX Jacobian."""
-    from dptco_sym.simulate import _cvodes, agent_block_jacobian
+    exact forward derivative for single directions; check both numerically against the Jacobian of the
+    SX formulation (built agent by agent, independently of the mapped one the integrator uses)."""
+    from dptco_sym.simulate import agent_block_jacobian, scaled_integrator
 
     monkeypatch.setenv("DPTCO_JIT_CACHE", str(tmp_path))
     cl = ClosedLoop(_circulant4(8))
     X, dS = ca.SX.sym("X", cl.layout.n_scaled), ca.SX.sym("dS")
     rhs = dS * cl.scaled(X)
     owner = cl.layout.scaled_owner()
-    F = _cvodes("blk", rhs, X, dS, SimulationSettings(newton_scheme="block"), np.array([1.0]), owner=owner)
+    F = scaled_integrator(cl, SimulationSettings(newton_scheme="block"), np.array([1.0]))
     x0 = cl.scaled_from_physical(cl.system.schedule.t0, cl.initial_physical())
+    x0 = x0 + np.random.default_rng(3).normal(scale=0.1, size=x0.size)   # every entry away from its start
+    par = [1.0, 1.0]   # (dS, rho): the integrator's vector field is dS F(rho Y) / rho
     J_exact = np.array(ca.Function("J", [X, dS], [ca.jacobian(rhs, X)])(x0, 1.0))
-    J_used = np.array(F.get_function("jacF")(0, x0, [], 1.0, [])[0])
+    J_used = np.array(F.get_function("jacF")(0, x0, [], par, [])[0])
     rows, cols = np.nonzero(J_used)
     shared = owner < 0
     # only within-agent entries, plus the shared columns (ell, m) and the diagonal
@@ -147,10 +150,13 @@ def test_block_newton_jacobian_is_the_agent_block_and_products_are_exact(tmp_pat
     np.testing.assert_allclose(J_used[inside], J_exact[inside], rtol=1e-12, atol=1e-12)
     assert np.abs(J_exact[~inside & ~shared[None, :]]).max() > 1.0   # the graph coupling (c w = 1.3) was dropped
     v = np.random.default_rng(0).normal(size=X.numel())
-    jv = np.array(F.get_function("jtimesF")(0, x0, [], 1.0, [], v, [])[0]).ravel()
+    jv = np.array(F.get_function("jtimesF")(0, x0, [], par, [], v, [])[0]).ravel()
     np.testing.assert_allclose(jv, J_exact @ v, rtol=1e-12, atol=1e-12)   # exact, not the block matrix
     J_block = np.array(ca.Function("Jb", [X, dS], [agent_block_jacobian(rhs, X, owner)])(x0, 1.0))
-    np.testing.assert_array_equal(J_used, J_block)   # the integrator factorises exactly this matrix
+    np.testing.assert_allclose(J_used, J_block, rtol=1e-13, atol=1e-13)   # the integrator factorises this matrix
+    f_used = np.array(F.get_function("dae")(0, x0, [], par, [])[0]).ravel()
+    np.testing.assert_allclose(f_used, np.array(ca.Function("f", [X, dS], [rhs])(x0, 1.0)).ravel(),
+                               rtol=1e-13, atol=1e-12 * np.abs(J_exact).max())
 
 
 @pytest.mark.skipif(shutil.which("gcc") is None, reason="gcc not installed")
