@@ -200,3 +200,59 @@ def test_cli_block_scheme_with_physical_method_is_a_usage_error(tmp_path):
     res = run_cli("simulate", PAPER, "--out", tmp_path / "o", "--method", "physical", "--newton-scheme", "block")
     assert res.returncode == 2
     assert "--newton-scheme" in res.stderr and "scaled" in res.stderr and "Traceback" not in res.stderr
+
+
+def _heterogeneous():
+    """The paper's arms with different true parameters, gains, objective weights and a weighted graph."""
+    d = paper_dict()
+    d["network"] = {"n_agents": 6, "edges": [[0, 1, 1.0], [1, 2, 2.0], [2, 3, 0.5], [3, 4, 1.5], [4, 5, 1.0],
+                                             [5, 0, 1.0], [0, 3, 0.7]]}
+    rng = np.random.default_rng(7)
+    d["model"]["theta"] = (np.array([1.301, 0.056, 0.296]) * rng.uniform(0.8, 1.2, (6, 3))).tolist()
+    d["gains"]["k1"] = rng.uniform(4.0, 6.0, 6).tolist()
+    d["gains"]["k2"] = rng.uniform(25.0, 35.0, 6).tolist()
+    d["gains"]["sigma"] = rng.uniform(3.0, 5.0, 6).tolist()
+    d["objective"]["s1"] = rng.uniform(0.5, 1.5, 6).tolist()
+    d["objective"]["s2"] = rng.uniform(0.5, 1.5, 6).tolist()
+    return build_system(parse_scenario(d, "heterogeneous"))
+
+
+@pytest.mark.parametrize("case", ["paper", "heterogeneous"])
+def test_mapped_formulation_equals_the_agentwise_one(case, paper_system):
+    """The mapped per-agent loop (one agent function, sparse coupling outside) is the same vector field
+    and block Jacobian as the SX loop written agent by agent, at states away from the start."""
+    from dptco_sym.simulate import agent_block_jacobian
+
+    system = paper_system if case == "paper" else _heterogeneous()
+    cl = ClosedLoop(system)
+    X, Xm = ca.SX.sym("X", cl.layout.n_scaled), ca.MX.sym("X", cl.layout.n_scaled)
+    f_sx = ca.Function("f", [X], [cl.scaled(X), agent_block_jacobian(cl.scaled(X), X, cl.layout.scaled_owner())])
+    f_mx = ca.Function("g", [Xm], [cl.scaled_mapped(Xm), cl.scaled_block_jacobian(Xm)])
+    x0 = cl.scaled_from_physical(system.schedule.t0, cl.initial_physical())
+    rng = np.random.default_rng(11)
+    for ell in (x0[cl.layout.scaled_slices()["ell"]][0], 3.0, 12.0):
+        x = x0 + rng.normal(size=x0.size)
+        x[cl.layout.scaled_slices()["ell"]] = ell
+        a, Ja = (np.array(v) for v in f_sx(x))
+        b, Jb = (np.array(v) for v in f_mx(x))
+        np.testing.assert_allclose(b, a, rtol=1e-13, atol=1e-13 * np.abs(a).max())
+        np.testing.assert_allclose(Jb, Ja, rtol=1e-13, atol=1e-13 * np.abs(Ja).max())
+    assert f_mx.sparsity_out(1) == f_sx.sparsity_out(1)
+
+
+@pytest.mark.skipif(shutil.which("gcc") is None, reason="gcc not installed")
+@pytest.mark.parametrize("case", ["paper", "heterogeneous"])
+def test_mapped_block_run_reproduces_the_direct_run(case, paper_system, tmp_path, monkeypatch):
+    """A whole run on the mapped formulation (block-direct) follows the SX one (direct) to T - 1e-9."""
+    monkeypatch.setenv("DPTCO_JIT_CACHE", str(tmp_path))
+    system = paper_system if case == "paper" else _heterogeneous()
+    ts = [0.5, 1.0, 1.9, 1.999]
+    ref = simulate(system, SimulationSettings(t_end=2.1, newton_scheme="direct"), t_eval=ts)
+    r = simulate(system, SimulationSettings(t_end=2.1, newton_scheme="block-direct"), t_eval=ts)
+    assert r.closest_to_T <= 1e-9 and r.error_at_T < 1e-20
+    for t in ts:
+        for name in ("y", "varpi", "v"):
+            np.testing.assert_allclose(getattr(r, name)[r.at(t)], getattr(ref, name)[ref.at(t)], atol=1e-8)
+        np.testing.assert_allclose(r.theta_hat[r.at(t)], ref.theta_hat[ref.at(t)], atol=1e-7)
+        np.testing.assert_allclose(r.ybar_error[r.at(t)], ref.ybar_error[ref.at(t)],
+                                   atol=1e-6 * np.abs(ref.ybar_error[ref.at(t)]).max())
