@@ -170,6 +170,219 @@ def bench_methods(quick: bool) -> dict:
             "tolerances": "rtol 1e-10, atol 1e-12 for every CVODES run"}
 
 
+# ------------------------------------------------------------------ work-precision
+WP_TIME_LIMIT = 120.0   #: seconds a SciPy run may take before it is stopped (reported as such)
+
+
+def _checkpoints(T: float) -> list[float]:
+    return [0.95 * T, T - 1e-2, T - 1e-3, T - 1e-6]
+
+
+def _rel(e: np.ndarray, e_ref: np.ndarray) -> float:
+    """Relative error of ybar - z* (all agents) against the reference's."""
+    return float(np.linalg.norm(e - e_ref) / np.linalg.norm(e_ref))
+
+
+def _res_errors(res, ref_err: dict) -> dict:
+    out = {}
+    for t, e_ref in ref_err.items():
+        k = np.nonzero(np.isclose(res.t, t, rtol=0, atol=1e-13))[0]
+        if k.size and res.pre_T[k[0]]:
+            out[repr(t)] = _rel(res.ybar_error[k[0]], e_ref)
+    return out
+
+
+def _physical_peer_functions(system):
+    import casadi as ca
+
+    from dptco_sym.closed_loop import ClosedLoop
+
+    cl = ClosedLoop(system)
+    x = ca.SX.sym("x", cl.layout.n_physical)
+    t = ca.SX.sym("t")
+    f = ca.Function("f", [t, x], [cl.physical(t, x)])
+    jac = ca.Function("j", [t, x], [ca.jacobian(cl.physical(t, x), x)])
+    return cl, f, jac
+
+
+def _physical_ybar_error(cl, x: np.ndarray) -> np.ndarray:
+    sl = cl.layout.physical_slices()
+    N, n = cl.layout.N, cl.layout.n
+    return x[sl["q"]].reshape(N, n) - cl.offsets - cl.z_star[None, :]
+
+
+def rk4_mapaccum_run(system, h: float, stops: list[float]) -> dict:
+    """The paper's RK4 with step h as one compiled CasADi mapaccum over the step (chunks of 1000 steps);
+    only the integration calls are timed. Returns the wall time and the state at each stop."""
+    import casadi as ca
+
+    from dptco_sym.jit import compiled
+
+    cl, f, _ = _physical_peer_functions(system)
+    x = ca.SX.sym("x", cl.layout.n_physical)
+    t, hh = ca.SX.sym("t"), ca.SX.sym("h")
+    k1 = f(t, x)
+    k2 = f(t + hh / 2, x + hh / 2 * k1)
+    k3 = f(t + hh / 2, x + hh / 2 * k2)
+    k4 = f(t + hh, x + hh * k3)
+    step = ca.Function("rk4_wp_step", [ca.vertcat(x, t), hh],
+                       [ca.vertcat(x + hh / 6 * (k1 + 2 * k2 + 2 * k3 + k4), t + hh)])
+    chunk = 1000
+    many = compiled(step.mapaccum("rk4_wp_chunk", chunk), with_jacobian=False)
+    one = compiled(step, with_jacobian=False)
+    xt = np.concatenate([cl.initial_physical(), [system.schedule.t0]])
+    states, wall, t_cur, nsteps = {}, 0.0, system.schedule.t0, 0
+    for stop in stops:
+        n = int(round((stop - t_cur) / h))
+        hs = (stop - t_cur) / n
+        t0 = time.perf_counter()
+        done = 0
+        while done < n:
+            if n - done >= chunk:
+                xt = np.asarray(many(xt, hs))[:, -1]
+                done += chunk
+            else:
+                xt = np.asarray(one(xt, hs)).ravel()
+                done += 1
+        wall += time.perf_counter() - t0
+        nsteps += n
+        t_cur = stop
+        states[stop] = xt[:-1].copy()
+    return {"wall_s": wall, "nsteps": nsteps, "states": states, "cl": cl}
+
+
+def scipy_run(system, method: str, rtol: float, atol: float, stops: list[float]) -> dict:
+    """SciPy solve_ivp (Radau or LSODA) on the physical loop with the CasADi Jacobian; stopped after
+    WP_TIME_LIMIT seconds."""
+    from scipy.integrate import solve_ivp
+
+    cl, f, jac = _physical_peer_functions(system)
+    deadline = time.perf_counter() + WP_TIME_LIMIT
+    counts = {"f": 0, "j": 0}
+
+    class TimeLimit(Exception):
+        pass
+
+    def fun(tt, xx):
+        counts["f"] += 1
+        if counts["f"] % 200 == 0 and time.perf_counter() > deadline:
+            raise TimeLimit
+        return np.asarray(f(tt, xx)).ravel()
+
+    def jfun(tt, xx):
+        counts["j"] += 1
+        return np.asarray(jac(tt, xx))
+
+    t0 = time.perf_counter()
+    failure, states = None, {}
+    try:
+        sol = solve_ivp(fun, (system.schedule.t0, stops[-1]), cl.initial_physical(), method=method, jac=jfun,
+                        rtol=rtol, atol=atol, t_eval=stops)
+        for t, k in zip(sol.t, range(sol.y.shape[1])):
+            states[float(t)] = sol.y[:, k]
+        if not sol.success:
+            failure = str(sol.message)
+    except TimeLimit:
+        failure = f"stopped after {WP_TIME_LIMIT:.0f} s"
+    return {"wall_s": time.perf_counter() - t0, "states": states, "cl": cl, "failure": failure,
+            "nfevals": counts["f"], "njevals": counts["j"]}
+
+
+def bench_workprecision(quick: bool) -> dict:
+    """Wall time against the relative error of ybar - z* at checkpoints approaching T, in one process."""
+    from dptco_sym.errors import ComputationError
+    from dptco_sym.scenario import load_scenario
+    from dptco_sym.simulate import SimulationSettings, simulate
+    from dptco_sym.system import build_system
+
+    sc = load_scenario(PAPER)
+    system = build_system(sc)
+    T = system.schedule.T
+    cps = _checkpoints(T)
+    tight = dict(t_end=T, rtol=1e-12, atol=1e-14, max_num_steps=2_000_000)
+    ref = simulate(system, SimulationSettings(multistep="bdf", **tight), t_eval=cps)
+    ref_err = {t: ref.ybar_error[ref.at(t)] for t in cps}
+    check = simulate(system, SimulationSettings(multistep="adams", **tight), t_eval=cps)
+    cross = {repr(t): _rel(check.ybar_error[check.at(t)], ref_err[t]) for t in cps}
+    print(f"  reference cross-check (Adams vs BDF at rtol 1e-12): {cross}", flush=True)
+    rows = []
+    load_start = os.getloadavg()
+
+    def add(method, setting, wall, errors, extra=None):
+        row = {"method": method, "setting": setting, "wall_s": wall, "errors": errors, **(extra or {})}
+        rows.append(row)
+        print(f"  {method} {setting}: {wall:.3f} s, " + ", ".join(f"{k}: {v:.2e}" for k, v in errors.items())
+              + (f" ({row.get('failure')})" if row.get("failure") else ""), flush=True)
+
+    def project(label, settings):
+        t0 = time.perf_counter()
+        try:
+            res, failure = simulate(system, settings, t_eval=cps), None
+        except ComputationError as exc:
+            res, failure = exc.partial, exc.reason
+        wall = time.perf_counter() - t0
+        add(label, f"rtol {settings.rtol:g}", wall, _res_errors(res, ref_err),
+            {"nsteps": int(res.stats.get("nsteps", 0)), "njevals": int(res.stats.get("njevals", 0)),
+             "adams_segments": res.stats.get("adams_segments"), "failure": failure, "rtol": settings.rtol,
+             "t_end": settings.t_end})
+
+    # the default run exactly as `dptco simulate examples/paper.toml` makes it (to t_end = 5 s)
+    project("project default", SimulationSettings.from_scenario(sc))
+    project("project default", SimulationSettings.from_scenario(sc))   # second call: warm
+    project("project default, compiled (--jit)", SimulationSettings.from_scenario(sc, jit=True))   # compiles
+    project("project default, compiled (--jit)", SimulationSettings.from_scenario(sc, jit=True))   # cached
+    rtols = [1e-8, 1e-10] if quick else [1e-7, 1e-8, 1e-9, 1e-10, 1e-11]
+    for rtol in rtols:
+        project("scaled, Adams/BDF switch (auto)", SimulationSettings(t_end=T, rtol=rtol, atol=rtol * 1e-2))
+    for rtol in rtols:
+        project("scaled, BDF only (previous default)", SimulationSettings(t_end=T, rtol=rtol, atol=rtol * 1e-2,
+                                                                          multistep="bdf"))
+    # RK4 as one compiled mapaccum, integration only, to 0.995 T = T - 1e-2
+    for h in ([1e-5] if quick else [2e-5, 1e-5, 5e-6]):
+        r = rk4_mapaccum_run(system, h, cps[:2])
+        errs = {repr(t): _rel(_physical_ybar_error(r["cl"], x), ref_err[t]) for t, x in r["states"].items()
+                if np.all(np.isfinite(x))}
+        add("RK4 (compiled mapaccum, integration only)", f"h {h:g}", r["wall_s"], errs,
+            {"nsteps": r["nsteps"], "h": h})
+    # SciPy with the CasADi Jacobian
+    for method, tols in (("Radau", [1e-6, 1e-8]), ("LSODA", [1e-6, 1e-8])):
+        for rtol in (tols[:1] if quick else tols):
+            r = scipy_run(system, method, rtol, rtol * 1e-2, cps[:3])
+            errs = {repr(t): _rel(_physical_ybar_error(r["cl"], x), ref_err[t]) for t, x in r["states"].items()}
+            add(f"SciPy solve_ivp {method} (CasADi Jacobian)", f"rtol {rtol:g}", r["wall_s"], errs,
+                {"failure": r["failure"], "nfevals": r["nfevals"], "njevals": r["njevals"], "rtol": rtol})
+    # diffrax (optional 'bench' extra)
+    try:
+        from diffrax_peer import diffrax_runs
+    except ImportError as exc:
+        print(f"  diffrax skipped: {exc}", flush=True)
+    else:
+        for rtol in ([1e-6] if quick else [1e-6, 1e-8, 1e-10]):
+            r = diffrax_runs(system, rtol, rtol * 1e-2, cps[:3])
+            errs = {repr(t): _rel(_physical_ybar_error(r["cl"], x), ref_err[t]) for t, x in r["states"].items()
+                    if np.all(np.isfinite(x))}
+            add("diffrax Kvaerno5 + PID (JAX float64, compiled, solve only)", f"rtol {rtol:g}", r["wall_s"], errs,
+                {"failure": r.get("failure"), "nsteps": r.get("nsteps"), "compile_s": r.get("compile_s"),
+                 "rtol": rtol})
+    # plain CVODES in physical time, compiled, to T - 1e-3
+    phys_rtols = [1e-6, 1e-8] if quick else [1e-6, 1e-7, 1e-8, 1e-9, 1e-10]
+    simulate(system, SimulationSettings(method="physical", jit=True, t_end=T, physical_stop=0.5))  # compile once
+    for rtol in phys_rtols:
+        settings = SimulationSettings(method="physical", jit=True, t_end=T, physical_stop=1e-3, rtol=rtol,
+                                      atol=rtol * 1e-2, max_num_steps=20_000_000)
+        t0 = time.perf_counter()
+        try:
+            res, failure = simulate(system, settings, t_eval=cps[:2]), None
+        except ComputationError as exc:
+            res, failure = exc.partial, exc.reason
+        add("plain CVODES (physical t, BDF, compiled)", f"rtol {rtol:g}", time.perf_counter() - t0,
+            _res_errors(res, ref_err), {"nsteps": int(res.stats.get("nsteps", 0)), "failure": failure,
+                                         "rtol": rtol})
+    return {"rows": rows, "checkpoints": [repr(t) for t in cps], "reference": "scaled, BDF, rtol 1e-12, atol 1e-14",
+            "cross_check": {"method": "scaled, Adams, rtol 1e-12, atol 1e-14", "relative_difference": cross},
+            "load_average": {"start": load_start, "end": os.getloadavg()}}
+
+
 # ------------------------------------------------------------------ scaling
 def scaling_case(N: int, jit: bool, linear_solver: str, newton_scheme: str = "auto",
                  closest: float = 1e-9) -> dict:
@@ -199,7 +412,8 @@ def scaling_case(N: int, jit: bool, linear_solver: str, newton_scheme: str = "au
     X, dS, rhs = scaled_segment_rhs(cl)   # diagnostics, outside the build time
     J = ca.jacobian(rhs, X)
     block_nnz = cl.scaled_block_pattern()[0].nnz()
-    rate = late_phase_rate(cl)
+    # the late-phase rate needs a dense eigen-decomposition of the whole Jacobian: skipped at N = 1000
+    rate = late_phase_rate(cl) if cl.layout.n_scaled <= RATE_MAX_STATES else None
     t0 = time.perf_counter()
     try:
         res = simulate(system, settings)
@@ -225,7 +439,8 @@ def _subprocess_case(N: int, jit: bool, ls: str, scheme: str = "auto", closest: 
     return json.loads(out.stdout.strip().splitlines()[-1])
 
 
-SCALING_NS = [6, 26, 52, 100, 200]
+SCALING_NS = [6, 26, 52, 100, 200, 1000]
+RATE_MAX_STATES = 2500   #: above this the dense eigenvalues of the late-phase Jacobian cost minutes
 SCALING_SHORT = 1e-3   #: the horizon every N completes with the paper's gains: T - 1e-3
 
 
@@ -376,7 +591,7 @@ def write_markdown(results: dict) -> None:
                 outcome = "ok" if not row["failure"] else row["failure"].split(":")[0]
                 err = "-" if row["error_at_T"] is None else f"{row['error_at_T']:.1e}"
                 L.append(f"| {row['N']} | {row['states']} | {row['jac_nnz']} | {row['block_nnz']} | "
-                         f"{row['late_phase_rate']:.3g} | {row['build_s']:.1f} | {row['integrate_s']:.1f} | "
+                         f"{'-' if row['late_phase_rate'] is None else format(row['late_phase_rate'], '.3g')} | {row['build_s']:.1f} | {row['integrate_s']:.1f} | "
                          f"{row['nsteps']} | {1e6 * row['integrate_s'] / row['nsteps']:.0f} | "
                          f"{row['max_rss_MiB']:.0f} | {row['closest_to_T']:.2g} | {err} | {outcome} |")
             f = r[key].get("fit")
@@ -444,7 +659,7 @@ def write_markdown(results: dict) -> None:
 def main() -> int:
     ap = argparse.ArgumentParser()
     ap.add_argument("--quick", action="store_true")
-    ap.add_argument("--only", nargs="*", choices=["methods", "scaling", "solvers", "cycles", "batch"])
+    ap.add_argument("--only", nargs="*", choices=["workprecision", "methods", "scaling", "solvers", "cycles", "batch"])
     ap.add_argument("--case", type=int)
     ap.add_argument("--jit", type=int, default=0)
     ap.add_argument("--ls", default="qr")
@@ -463,7 +678,7 @@ def main() -> int:
         SCALING_NS[:] = args.ns
     results = json.loads(RESULTS.read_text()) if RESULTS.exists() else {}
     results["machine"] = machine()
-    sections = args.only or ["methods", "scaling", "solvers", "cycles", "batch"]
+    sections = args.only or ["workprecision", "scaling", "batch"]
     for name in sections:
         print(f"[{name}]", flush=True)
         results[name] = globals()[f"bench_{name}"](args.quick)

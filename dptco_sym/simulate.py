@@ -69,6 +69,8 @@ class SimulationSettings:
                                     #: on expander-like graphs, see docs/numerics.md)
     progress: bool = False          #: tqdm progress bar on stderr (shown after 2 s)
     jit: bool = False               #: compile the vector field to C (cached by expression hash)
+    multistep: str = "auto"         #: scaled method, direct Newton: auto (Adams where the stiffness estimate
+                                    #: allows, BDF elsewhere, chosen per segment) | bdf | adams
     atol_norm: bool = True          #: scaled method: atol acts as atol * max(1, max|X|) over each segment
                                     #: (X at its start), i.e. components far below the largest scaled
                                     #: error are controlled relative to it (docs/numerics.md)
@@ -203,9 +205,13 @@ def newton_scheme_for(settings: SimulationSettings, n_states: int, blockable: bo
     return scheme
 
 
-def _cvodes_options(settings: SimulationSettings, scheme: str) -> dict:
+MULTISTEP = ("auto", "bdf", "adams")
+ADAMS_MAX_H_RHO = 1.0   #: Adams while (average step of the last segment) * (spectral radius) stays below this
+
+
+def _cvodes_options(settings: SimulationSettings, scheme: str, lmm: str = "bdf") -> dict:
     opts = {"abstol": settings.atol, "reltol": settings.rtol, "max_num_steps": settings.max_num_steps,
-            "disable_internal_warnings": True}
+            "disable_internal_warnings": True, "linear_multistep_method": lmm}
     if scheme in ("direct", "block-direct"):   # block-direct: modified Newton with the block matrix
         opts.update(newton_scheme="direct", linear_solver=settings.linear_solver)
     elif scheme == "block":                    # exact AD products, block-diagonal preconditioner
@@ -233,11 +239,12 @@ def agent_block_jacobian(rhs_expr, x, owner: np.ndarray):
     return ca.project(J, pattern)
 
 
-def _cvodes(name: str, rhs_expr, x, p, settings: SimulationSettings, grid: np.ndarray, t=None) -> ca.Function:
-    """CVODES (BDF, Newton, AD Jacobian) on a normalised segment [0, 1] with outputs at ``grid``;
-    with ``settings.jit`` the vector field and its Jacobian are compiled C (cached by hash)."""
+def _cvodes(name: str, rhs_expr, x, p, settings: SimulationSettings, grid: np.ndarray, t=None,
+            lmms: tuple[str, ...] = ("bdf",)):
+    """CVODES (BDF or Adams, Newton, AD Jacobian) on a normalised segment [0, 1] with outputs at
+    ``grid``; with ``settings.jit`` the vector field and its Jacobian are compiled C (cached by hash).
+    One integrator per multistep method in ``lmms`` (a single one is returned bare)."""
     scheme = newton_scheme_for(settings, x.numel(), False)
-    opts = _cvodes_options(settings, scheme)
     if settings.jit:
         from .jit import compiled, dae_function
 
@@ -246,7 +253,49 @@ def _cvodes(name: str, rhs_expr, x, p, settings: SimulationSettings, grid: np.nd
         dae = {"x": x, "p": p, "ode": rhs_expr}
         if t is not None:
             dae["t"] = t
-    return ca.integrator(name, "cvodes", dae, 0.0, list(grid), opts)
+    Fs = tuple(ca.integrator(name, "cvodes", dae, 0.0, list(grid), _cvodes_options(settings, scheme, lmm))
+               for lmm in lmms)
+    return Fs[0] if len(Fs) == 1 else Fs
+
+
+def spectral_radius_bound(J: np.ndarray, squarings: int = 4) -> float:
+    """``||J^k||_F^(1/k)`` with ``k = 2^squarings``: an upper bound of the spectral radius that tends to
+    it as k grows (Gelfand), computed with the matrix normalised so that powers cannot overflow."""
+    nrm = float(np.linalg.norm(J))
+    if not np.isfinite(nrm) or nrm == 0.0:
+        return nrm
+    A, log_scale = J / nrm, 0.0
+    for _ in range(squarings):
+        A = A @ A
+        a = float(np.linalg.norm(A))
+        if a == 0.0:
+            return 0.0
+        A, log_scale = A / a, 2.0 * log_scale + np.log(a)
+    return float(nrm * np.exp(log_scale / 2 ** squarings))
+
+
+class MultistepSwitch:
+    """Per-segment choice between CVODES Adams (orders up to 12) and BDF (orders up to 5), as LSODA
+    does: Adams while the last segment's average step h times the spectral radius rho of the Jacobian
+    at the segment start stays below ``ADAMS_MAX_H_RHO`` (the early adaptation oscillation, where the
+    step is set by accuracy), BDF where stability would bound Adams' step (the stiff late phase).
+    Before any step is known the first segment assumes 1e4 steps. Both use Newton iterations."""
+
+    def __init__(self, F_adams: ca.Function, F_bdf: ca.Function, jac: ca.Function):
+        self.F = {"adams": F_adams, "bdf": F_bdf}
+        self.jac = jac
+        self.h_prev: float | None = None
+        self.used: list[str] = []
+
+    def __call__(self, a: float, b: float, x: np.ndarray) -> ca.Function:
+        rho = spectral_radius_bound(np.array(self.jac(x)))
+        h = self.h_prev if self.h_prev is not None else (b - a) * 1e-4
+        lmm = "adams" if np.isfinite(rho) and h * rho < ADAMS_MAX_H_RHO else "bdf"
+        self.used.append(lmm)
+        return self.F[lmm]
+
+    def done(self, a: float, b: float, nsteps: int) -> None:
+        self.h_prev = (b - a) / max(1, nsteps)
 
 
 def _cvodes_block(cl: ClosedLoop, settings: SimulationSettings, grid: np.ndarray, scheme: str) -> ca.Function:
@@ -280,10 +329,17 @@ def scaled_integrator(cl: ClosedLoop, settings: SimulationSettings, grid: np.nda
     """The normalised-segment integrator of the scaled method, parameters ``(dS, rho)``: the SX
     formulation with a direct or matrix-free Newton scheme, the mapped one with the block schemes."""
     scheme = newton_scheme_for(settings, cl.layout.n_scaled, True)
+    if settings.multistep not in MULTISTEP:
+        raise ValueError(f"multistep must be one of {MULTISTEP}, got {settings.multistep!r}")
     if scheme.startswith("block"):
         return _cvodes_block(cl, settings, grid, scheme)
     Xs, dS, rhs = scaled_segment_rhs(cl)
-    return _cvodes("scaled_cvodes", rhs, Xs, dS, settings, grid)
+    if settings.multistep == "auto" and scheme == "direct":
+        F_adams, F_bdf = _cvodes("scaled_cvodes", rhs, Xs, dS, settings, grid, lmms=("adams", "bdf"))
+        X = ca.SX.sym("X", cl.layout.n_scaled)
+        return MultistepSwitch(F_adams, F_bdf, ca.Function("J", [X], [ca.jacobian(cl.scaled(X), X)]))
+    lmm = "adams" if settings.multistep == "adams" else "bdf"
+    return _cvodes("scaled_cvodes", rhs, Xs, dS, settings, grid, lmms=(lmm,))
 
 
 def _accumulate(stats: dict, new: dict) -> None:
@@ -326,15 +382,21 @@ def _segment_loop(F: ca.Function, x0: np.ndarray, bounds: np.ndarray, K: int, pa
     bar = _progress(len(bounds) - 1, settings.progress, desc)
     x = x0
     frac = np.linspace(0, 1, K + 1)[1:]
+    switch = F if isinstance(F, MultistepSwitch) else None
     for a, b in zip(bounds[:-1], bounds[1:]):
         rho = 1.0 if scale is None else float(scale(x))
         p = np.atleast_1d(params(a, b)) if scale is None else np.r_[params(a, b), rho]
+        if switch is not None:
+            F = switch(a, b, x)
         try:
             res = rho * np.asarray(F(x0=x / rho, p=p)["xf"])
         except RuntimeError as exc:
             failure = _readable(exc, where(a, b, x), method)
             break
         _accumulate(stats, F.stats())
+        if switch is not None:
+            switch.done(a, b, int(F.stats().get("nsteps", 0)))
+            stats["adams_segments"] = switch.used.count("adams")
         if not np.all(np.isfinite(res)):
             failure = f"non-finite values {where(a, b, x)}"
             break
