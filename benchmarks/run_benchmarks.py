@@ -439,7 +439,7 @@ def _subprocess_case(N: int, jit: bool, ls: str, scheme: str = "auto", closest: 
     return json.loads(out.stdout.strip().splitlines()[-1])
 
 
-SCALING_NS = [6, 26, 52, 100, 200, 1000]
+SCALING_NS = [26, 52, 100, 200, 1000]
 RATE_MAX_STATES = 2500   #: above this the dense eigenvalues of the late-phase Jacobian cost minutes
 SCALING_SHORT = 1e-3   #: the horizon every N completes with the paper's gains: T - 1e-3
 
@@ -458,7 +458,7 @@ def _fit(rows: list[dict], lo: int = 26) -> dict | None:
 def bench_scaling(quick: bool) -> dict:
     Ns = [6, 26] if quick else SCALING_NS
     out = {}
-    for key, closest in (("full", 1e-9), ("short", SCALING_SHORT)):
+    for key, closest in (("full", 1e-9),):
         rows = []
         for N in Ns:
             r = _subprocess_case(N, False, "qr", "auto", closest)
@@ -527,10 +527,16 @@ def bench_cycles(quick: bool) -> dict:
 
 
 # ------------------------------------------------------------------ batch
+BATCH_RUNS = 30
+
+
 def bench_batch(quick: bool) -> dict:
+    """The same runs serially, through a 2-process pool and on a dask.distributed LocalCluster with
+    2 single-threaded worker processes (through ``client.get_executor()``, which run_batch accepts as
+    any concurrent.futures executor)."""
     from dptco_sym.batch import make_runs, run_batch
 
-    n = 10 if quick else 100
+    n = 6 if quick else BATCH_RUNS
     runs = make_runs(paper_doc(), n, vary="initial", seed=0, spread=0.5)
     out = {}
     for workers in (1, 2):
@@ -538,9 +544,146 @@ def bench_batch(quick: bool) -> dict:
         out[f"workers_{workers}"] = {"wall_s": res.wall_s, "ok": res.n_ok, "failed": res.n_failed,
                                      "processes": len({d.get("pid") for d in res.results})}
         print(f"  {n} runs, {workers} worker(s): {res.wall_s:.1f} s, {res.n_ok} ok", flush=True)
+    try:
+        from dask.distributed import Client, LocalCluster
+    except ImportError as exc:
+        out["dask"] = {"skipped": str(exc)}
+    else:
+        t0 = time.perf_counter()
+        with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cluster, \
+                Client(cluster) as client:
+            startup = time.perf_counter() - t0
+            res = run_batch(runs, executor=client.get_executor(), out=None, progress=False)
+        out["dask"] = {"wall_s": res.wall_s, "ok": res.n_ok, "failed": res.n_failed, "startup_s": startup,
+                       "speedup": out["workers_1"]["wall_s"] / res.wall_s, "workers": 2}
+        print(f"  {n} runs, dask LocalCluster (2 workers): {res.wall_s:.1f} s (+ {startup:.1f} s start-up), "
+              f"{res.n_ok} ok", flush=True)
     out["speedup"] = out["workers_1"]["wall_s"] / out["workers_2"]["wall_s"]
     out["runs"] = n
+    out["load_average"] = os.getloadavg()
     return out
+
+
+# ------------------------------------------------------------------ work-precision report
+DEFAULT = "project default"
+
+
+def _wp_default(r: dict) -> dict:
+    rows = [row for row in r["rows"] if row["method"] == DEFAULT]
+    return rows[-1]   # the warm call
+
+
+def _wp_groups(r: dict) -> dict[str, list[dict]]:
+    groups: dict[str, list[dict]] = {}
+    for row in r["rows"]:
+        if not row["method"].startswith(DEFAULT):
+            groups.setdefault(row["method"], []).append(row)
+    return groups
+
+
+def wp_matched(r: dict) -> list[dict]:
+    """For each peer and checkpoint: the cheapest setting at least as accurate as the default there."""
+    d = _wp_default(r)
+    out = []
+    for method, rows in _wp_groups(r).items():
+        if method.startswith("scaled"):
+            continue
+        for cp in r["checkpoints"]:
+            if cp not in d["errors"]:
+                continue
+            reach = [row for row in rows if cp in row["errors"] and not row.get("failure")]
+            if not reach:
+                continue
+            good = [row for row in reach if row["errors"][cp] <= d["errors"][cp]]
+            best = min(reach, key=lambda row: row["errors"][cp])
+            entry = {"method": method, "checkpoint": cp, "default_error": d["errors"][cp], "default_wall": d["wall_s"],
+                     "best_error": best["errors"][cp], "best_setting": best["setting"], "best_wall": best["wall_s"]}
+            if good:
+                g = min(good, key=lambda row: row["wall_s"])
+                entry.update(matched_setting=g["setting"], matched_wall=g["wall_s"], matched_error=g["errors"][cp],
+                             ratio=g["wall_s"] / d["wall_s"])
+            out.append(entry)
+    return out
+
+
+def wp_figure(r: dict, path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    cps = [cp for cp in r["checkpoints"] if float(cp) < 1.9999]   # T - 1e-2 and T - 1e-3
+    cps = [c for c in cps if abs(float(c) - 1.9) > 1e-9] or cps
+    fig, axes = plt.subplots(1, len(cps), figsize=(6 * len(cps), 4.8), squeeze=False)
+    T = 2.0
+    for ax, cp in zip(axes[0], cps):
+        for method, rows in _wp_groups(r).items():
+            pts = sorted([(row["errors"][cp], row["wall_s"]) for row in rows if cp in row["errors"]
+                          and not row.get("failure")], key=lambda p: p[1])
+            if pts:
+                ax.loglog(*zip(*pts), "o-", label=method)
+        d = _wp_default(r)
+        if cp in d["errors"]:
+            ax.loglog([d["errors"][cp]], [d["wall_s"]], "k*", ms=14, label="project default (dptco simulate)")
+        ax.set_xlabel(f"relative error of ybar - z* at T - {T - float(cp):.0e}")
+        ax.set_ylabel("wall time [s]")
+        ax.grid(True, which="both", alpha=0.3)
+    axes[0][0].legend(fontsize=7)
+    fig.suptitle("Work-precision, paper scenario (one process; lower left is better)")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def wp_markdown(r: dict) -> list[str]:
+    cps = r["checkpoints"]
+    T = 2.0
+    head = " | ".join(f"T - {T - float(c):.0e}" if float(c) > 1.95 else "0.95 T" for c in cps)
+    L = ["## Work-precision on the paper scenario", "",
+         "Every run in one process (`python benchmarks/run_benchmarks.py --only workprecision`). Error: the "
+         "relative error of ybar - z* (all agents, 2-norm) at the checkpoints, against a reference "
+         f"({r['reference']}) cross-checked by a second method ({r['cross_check']['method']}): they differ by "
+         + ", ".join(f"{v:.1e}" for v in r["cross_check"]["relative_difference"].values())
+         + " at the four checkpoints, which is the floor below which the errors are not resolved. Each "
+         "method runs at several tolerances or step sizes; atol = 1e-2 rtol throughout. The physical-time "
+         "peers stop where they are able to: plain CVODES at T - 1e-3, RK4 at 0.995 T = T - 1e-2 (it becomes "
+         "unstable near T - 4.6e-3), SciPy and diffrax at T - 1e-3 or where they stop. RK4 is one compiled "
+         "CasADi `mapaccum` over the step and only its integration calls are timed; diffrax is timed on its "
+         "second (compiled) solve, its JAX compilation is given apart. The project rows include everything "
+         "simulate() does (building the loop, the integration, the free motion after T for the default).", "",
+         "![work-precision](work_precision.png)", "",
+         f"| method | setting | wall [s] | steps | {head} | outcome |",
+         "|---|---|---|---|" + "---|" * len(cps) + "---|"]
+    for row in r["rows"]:
+        errs = " | ".join(f"{row['errors'][c]:.1e}" if c in row["errors"] else "-" for c in cps)
+        steps = row.get("nsteps")
+        extra = f" (JAX compile {row['compile_s']:.0f} s)" if row.get("compile_s") else ""
+        outcome = "ok" if not row.get("failure") else str(row["failure"]).split(":")[0][:60]
+        L.append(f"| {row['method']} | {row['setting']}{extra} | {row['wall_s']:.3g} | "
+                 f"{'-' if steps is None else steps} | {errs} | {outcome} |")
+    L += ["", "### Ratios at matched accuracy", "",
+          "For each peer and checkpoint: the cheapest setting of the peer whose error there is at most the "
+          "default's, and its wall time over the default's (the default: `dptco simulate examples/paper.toml`, "
+          "to T - 1e-9 and on to t_end = 5 s). Where no setting of a peer is as accurate, the table says so and "
+          "gives the peer's most accurate setting.", "",
+          "| peer | checkpoint | default error | peer setting at matched accuracy | peer wall [s] | default wall [s] "
+          "| ratio |", "|---|---|---|---|---|---|---|"]
+    for m in wp_matched(r):
+        cp = f"T - {T - float(m['checkpoint']):.0e}" if float(m["checkpoint"]) > 1.95 else "0.95 T"
+        if "ratio" in m:
+            L.append(f"| {m['method']} | {cp} | {m['default_error']:.1e} | {m['matched_setting']} "
+                     f"(error {m['matched_error']:.1e}) | {m['matched_wall']:.3g} | {m['default_wall']:.3g} | "
+                     f"**{m['ratio']:.1f}x** |")
+        else:
+            L.append(f"| {m['method']} | {cp} | {m['default_error']:.1e} | none; most accurate: {m['best_setting']} "
+                     f"(error {m['best_error']:.1e}, {m['best_wall']:.3g} s) | - | {m['default_wall']:.3g} | "
+                     "not matched |")
+    la = r.get("load_average")
+    if la:
+        L += ["", f"Load average of the machine (2 cores, shared with other jobs) at the start and end of the "
+              f"run: {la['start'][0]:.1f} and {la['end'][0]:.1f}; absolute times are inflated by that load, the "
+              "ratios within this one process less so.", ""]
+    return L
 
 
 # ------------------------------------------------------------------ report
@@ -550,6 +693,9 @@ def write_markdown(results: dict) -> None:
          f"Machine: {m['cpu']}, {m['cores']} cores, {m['memory']}; Python {m['python']}, CasADi {m['casadi']}, "
          f"NumPy {m['numpy']}. Date: {m['date']}. Generated by `python benchmarks/run_benchmarks.py` "
          "(raw numbers in `benchmarks/results.json`).", ""]
+    if "workprecision" in results:
+        L += wp_markdown(results["workprecision"])
+        wp_figure(results["workprecision"], ROOT / "docs" / "work_precision.png")
     if "methods" in results:
         r = results["methods"]
         L += ["## Methods on the paper scenario", "",
@@ -648,10 +794,19 @@ def write_markdown(results: dict) -> None:
     if "batch" in results:
         r = results["batch"]
         L += ["## Batched runs", "",
-              f"{r['runs']} runs of the paper scenario (initial positions perturbed by +-0.5, seeded) through a "
-              "ProcessPoolExecutor:", "",
-              f"- 1 worker: {r['workers_1']['wall_s']:.1f} s; 2 workers: {r['workers_2']['wall_s']:.1f} s "
-              f"(**speed-up {r['speedup']:.2f}**), {r['workers_2']['ok']} of {r['runs']} runs succeeded.", ""]
+              f"{r['runs']} runs of the paper scenario (initial positions perturbed by +-0.5, seeded), serially, "
+              "through a ProcessPoolExecutor and on a dask.distributed LocalCluster:", "",
+              f"- 1 worker: {r['workers_1']['wall_s']:.1f} s; 2 processes: {r['workers_2']['wall_s']:.1f} s "
+              f"(**speed-up {r['speedup']:.2f}**), {r['workers_2']['ok']} of {r['runs']} runs succeeded."]
+        dk = r.get("dask")
+        if dk and "wall_s" in dk:
+            L.append(f"- dask.distributed LocalCluster, 2 single-threaded worker processes (through "
+                     f"`client.get_executor()`): {dk['wall_s']:.1f} s (**speed-up {dk['speedup']:.2f}** against "
+                     f"serial), {dk['ok']} of {r['runs']} runs succeeded; cluster start-up {dk['startup_s']:.1f} s, "
+                     "not included.")
+        elif dk:
+            L.append(f"- dask: skipped ({dk['skipped']}).")
+        L.append("")
     (ROOT / "docs").mkdir(exist_ok=True)
     (ROOT / "docs" / "benchmarks.md").write_text("\n".join(L) + "\n")
 

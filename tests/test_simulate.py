@@ -224,3 +224,34 @@ def test_paper_rk4_breaks_down_before_T_while_scaled_does_not(paper_system, pape
     k = paper_scaled.at(1.9)
     np.testing.assert_allclose(e.partial.y[e.partial.at(1.9)], paper_scaled.y[k], atol=1e-6)
     assert paper_scaled.summary()["closest_to_T"] <= 1e-9
+
+
+def test_spectral_radius_bound_is_an_upper_bound_close_to_the_radius():
+    from dptco_sym.simulate import spectral_radius_bound
+
+    rng = np.random.default_rng(5)
+    for scale in (1.0, 1e-150, 1e150):   # normalised powers: no overflow or underflow
+        A = scale * rng.normal(size=(40, 40))
+        rho = np.abs(np.linalg.eigvals(A)).max()
+        b = spectral_radius_bound(A)
+        assert rho <= b * (1 + 1e-12) and b < 1.6 * rho
+    # a stiff triangular matrix: its radius is its largest diagonal entry
+    A = np.triu(rng.normal(size=(30, 30)), 1) + np.diag(np.r_[-3e4, np.ones(29)])
+    assert 3e4 <= spectral_radius_bound(A) < 1.6 * np.abs(np.diag(A)).max()
+
+
+def test_adams_bdf_switch_uses_both_and_agrees_with_bdf(paper_system, paper_scaled):
+    """multistep auto (the default) runs Adams in the early, oscillating segments and BDF in the stiff late
+    ones; the trajectory is the BDF-only one to the integration tolerance, in fewer steps."""
+    bdf = simulate(paper_system, SimulationSettings(multistep="bdf"), t_eval=T_EVAL)
+    n_adams = paper_scaled.stats["adams_segments"]
+    assert 3 <= n_adams <= 40   # of about 80 segments
+    assert "adams_segments" not in bdf.stats
+    for t in T_EVAL:
+        for name in ("y", "varpi", "v"):
+            np.testing.assert_allclose(getattr(paper_scaled, name)[paper_scaled.at(t)], getattr(bdf, name)[bdf.at(t)],
+                                       atol=1e-8)
+    assert paper_scaled.closest_to_T <= 1e-9 and paper_scaled.error_at_T < 1e-20
+    assert paper_scaled.stats["nsteps"] < 0.7 * bdf.stats["nsteps"]
+    with pytest.raises(ValueError, match="multistep"):
+        simulate(paper_system, SimulationSettings(multistep="rk45", t_end=2.0))
