@@ -15,8 +15,8 @@ import numpy as np
 import jax
 
 jax.config.update("jax_enable_x64", True)
-import diffrax  # noqa: E402
-import jax.numpy as jnp  # noqa: E402
+import diffrax
+import jax.numpy as jnp
 
 MAX_STEPS = 300_000   #: diffrax stops (throw=False) after this many steps
 
@@ -84,11 +84,11 @@ def diffrax_runs(system, rtol: float, atol: float, stops: list[float]) -> dict:
     sol = solve(y0)
     jax.block_until_ready(sol.ys)
     compile_s = time.perf_counter() - c0
-    w0 = time.perf_counter()
+    w0, c0 = time.perf_counter(), time.process_time()
     sol = solve(y0)
     ys = np.asarray(jax.block_until_ready(sol.ys))
-    wall = time.perf_counter() - w0
+    wall, cpu = time.perf_counter() - w0, time.process_time() - c0
     ok = bool(sol.result == diffrax.RESULTS.successful)
     states = {t: ys[k] for k, t in enumerate(stops) if np.all(np.isfinite(ys[k]))}
-    return {"wall_s": wall, "compile_s": compile_s, "states": states, "cl": cl,
+    return {"wall_s": wall, "cpu_s": cpu, "compile_s": compile_s, "states": states, "cl": cl,
             "nsteps": int(sol.stats["num_steps"]), "failure": None if ok else str(sol.result)}

@@ -171,7 +171,8 @@ def bench_methods(quick: bool) -> dict:
 
 
 # ------------------------------------------------------------------ work-precision
-WP_TIME_LIMIT = 120.0   #: seconds a SciPy run may take before it is stopped (reported as such)
+WP_TIME_LIMIT = 60.0   #: CPU seconds a SciPy run may take before it is stopped (reported as such)
+PHYSICAL_MAX_STEPS = 500_000   #: plain CVODES steps per output segment (rtol 1e-10 needs 14.8 M in all)
 
 
 def _checkpoints(T: float) -> list[float]:
@@ -231,11 +232,11 @@ def rk4_mapaccum_run(system, h: float, stops: list[float]) -> dict:
     many = compiled(step.mapaccum("rk4_wp_chunk", chunk), with_jacobian=False)
     one = compiled(step, with_jacobian=False)
     xt = np.concatenate([cl.initial_physical(), [system.schedule.t0]])
-    states, wall, t_cur, nsteps = {}, 0.0, system.schedule.t0, 0
+    states, wall, cpu, t_cur, nsteps = {}, 0.0, 0.0, system.schedule.t0, 0
     for stop in stops:
         n = int(round((stop - t_cur) / h))
         hs = (stop - t_cur) / n
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         done = 0
         while done < n:
             if n - done >= chunk:
@@ -245,10 +246,11 @@ def rk4_mapaccum_run(system, h: float, stops: list[float]) -> dict:
                 xt = np.asarray(one(xt, hs)).ravel()
                 done += 1
         wall += time.perf_counter() - t0
+        cpu += time.process_time() - c0
         nsteps += n
         t_cur = stop
         states[stop] = xt[:-1].copy()
-    return {"wall_s": wall, "nsteps": nsteps, "states": states, "cl": cl}
+    return {"wall_s": wall, "cpu_s": cpu, "nsteps": nsteps, "states": states, "cl": cl}
 
 
 def scipy_run(system, method: str, rtol: float, atol: float, stops: list[float]) -> dict:
@@ -257,15 +259,16 @@ def scipy_run(system, method: str, rtol: float, atol: float, stops: list[float])
     from scipy.integrate import solve_ivp
 
     cl, f, jac = _physical_peer_functions(system)
-    deadline = time.perf_counter() + WP_TIME_LIMIT
-    counts = {"f": 0, "j": 0}
+    deadline = time.process_time() + WP_TIME_LIMIT
+    counts = {"f": 0, "j": 0, "t": system.schedule.t0}
 
     class TimeLimit(Exception):
         pass
 
     def fun(tt, xx):
         counts["f"] += 1
-        if counts["f"] % 200 == 0 and time.perf_counter() > deadline:
+        counts["t"] = max(counts["t"], tt)
+        if counts["f"] % 200 == 0 and time.process_time() > deadline:
             raise TimeLimit
         return np.asarray(f(tt, xx)).ravel()
 
@@ -273,7 +276,7 @@ def scipy_run(system, method: str, rtol: float, atol: float, stops: list[float])
         counts["j"] += 1
         return np.asarray(jac(tt, xx))
 
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     failure, states = None, {}
     try:
         sol = solve_ivp(fun, (system.schedule.t0, stops[-1]), cl.initial_physical(), method=method, jac=jfun,
@@ -283,8 +286,10 @@ def scipy_run(system, method: str, rtol: float, atol: float, stops: list[float])
         if not sol.success:
             failure = str(sol.message)
     except TimeLimit:
-        failure = f"stopped after {WP_TIME_LIMIT:.0f} s"
-    return {"wall_s": time.perf_counter() - t0, "states": states, "cl": cl, "failure": failure,
+        failure = (f"stopped after {WP_TIME_LIMIT:.0f} s CPU at T - "
+                   f"{system.schedule.T + system.schedule.t0 - counts['t']:.2g}")
+    return {"wall_s": time.perf_counter() - t0, "cpu_s": time.process_time() - c0, "states": states, "cl": cl,
+            "failure": failure,
             "nfevals": counts["f"], "njevals": counts["j"]}
 
 
@@ -311,18 +316,18 @@ def bench_workprecision(quick: bool) -> dict:
     def add(method, setting, wall, errors, extra=None):
         row = {"method": method, "setting": setting, "wall_s": wall, "errors": errors, **(extra or {})}
         rows.append(row)
-        print(f"  {method} {setting}: {wall:.3f} s, " + ", ".join(f"{k}: {v:.2e}" for k, v in errors.items())
+        print(f"  {method} {setting}: {wall:.3f} s wall, {row.get('cpu_s', float('nan')):.3f} s CPU, " + ", ".join(f"{k}: {v:.2e}" for k, v in errors.items())
               + (f" ({row.get('failure')})" if row.get("failure") else ""), flush=True)
 
     def project(label, settings):
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         try:
             res, failure = simulate(system, settings, t_eval=cps), None
         except ComputationError as exc:
             res, failure = exc.partial, exc.reason
-        wall = time.perf_counter() - t0
+        wall, cpu = time.perf_counter() - t0, time.process_time() - c0
         add(label, f"rtol {settings.rtol:g}", wall, _res_errors(res, ref_err),
-            {"nsteps": int(res.stats.get("nsteps", 0)), "njevals": int(res.stats.get("njevals", 0)),
+            {"cpu_s": cpu, "nsteps": int(res.stats.get("nsteps", 0)), "njevals": int(res.stats.get("njevals", 0)),
              "adams_segments": res.stats.get("adams_segments"), "failure": failure, "rtol": settings.rtol,
              "t_end": settings.t_end})
 
@@ -343,41 +348,30 @@ def bench_workprecision(quick: bool) -> dict:
         errs = {repr(t): _rel(_physical_ybar_error(r["cl"], x), ref_err[t]) for t, x in r["states"].items()
                 if np.all(np.isfinite(x))}
         add("RK4 (compiled mapaccum, integration only)", f"h {h:g}", r["wall_s"], errs,
-            {"nsteps": r["nsteps"], "h": h})
+            {"cpu_s": r["cpu_s"], "nsteps": r["nsteps"], "h": h})
     # SciPy with the CasADi Jacobian
     for method, tols in (("Radau", [1e-6, 1e-8]), ("LSODA", [1e-6, 1e-8])):
         for rtol in (tols[:1] if quick else tols):
             r = scipy_run(system, method, rtol, rtol * 1e-2, cps[:3])
             errs = {repr(t): _rel(_physical_ybar_error(r["cl"], x), ref_err[t]) for t, x in r["states"].items()}
             add(f"SciPy solve_ivp {method} (CasADi Jacobian)", f"rtol {rtol:g}", r["wall_s"], errs,
-                {"failure": r["failure"], "nfevals": r["nfevals"], "njevals": r["njevals"], "rtol": rtol})
-    # diffrax (optional 'bench' extra)
-    try:
-        from diffrax_peer import diffrax_runs
-    except ImportError as exc:
-        print(f"  diffrax skipped: {exc}", flush=True)
-    else:
-        for rtol in ([1e-6] if quick else [1e-6, 1e-8, 1e-10]):
-            r = diffrax_runs(system, rtol, rtol * 1e-2, cps[:3])
-            errs = {repr(t): _rel(_physical_ybar_error(r["cl"], x), ref_err[t]) for t, x in r["states"].items()
-                    if np.all(np.isfinite(x))}
-            add("diffrax Kvaerno5 + PID (JAX float64, compiled, solve only)", f"rtol {rtol:g}", r["wall_s"], errs,
-                {"failure": r.get("failure"), "nsteps": r.get("nsteps"), "compile_s": r.get("compile_s"),
+                {"cpu_s": r["cpu_s"], "failure": r["failure"], "nfevals": r["nfevals"], "njevals": r["njevals"],
                  "rtol": rtol})
     # plain CVODES in physical time, compiled, to T - 1e-3
     phys_rtols = [1e-6, 1e-8] if quick else [1e-6, 1e-7, 1e-8, 1e-9, 1e-10]
     simulate(system, SimulationSettings(method="physical", jit=True, t_end=T, physical_stop=0.5))  # compile once
     for rtol in phys_rtols:
         settings = SimulationSettings(method="physical", jit=True, t_end=T, physical_stop=1e-3, rtol=rtol,
-                                      atol=rtol * 1e-2, max_num_steps=20_000_000)
-        t0 = time.perf_counter()
+                                      atol=rtol * 1e-2, max_num_steps=PHYSICAL_MAX_STEPS)
+        t0, c0 = time.perf_counter(), time.process_time()
         try:
             res, failure = simulate(system, settings, t_eval=cps[:2]), None
         except ComputationError as exc:
             res, failure = exc.partial, exc.reason
         add("plain CVODES (physical t, BDF, compiled)", f"rtol {rtol:g}", time.perf_counter() - t0,
-            _res_errors(res, ref_err), {"nsteps": int(res.stats.get("nsteps", 0)), "failure": failure,
-                                         "rtol": rtol})
+            _res_errors(res, ref_err), {"cpu_s": time.process_time() - c0, "nsteps": int(res.stats.get("nsteps", 0)),
+                                         "failure": failure, "rtol": rtol,
+                                         "reached_T_minus": float(T - res.t[res.pre_T][-1])})
     return {"rows": rows, "checkpoints": [repr(t) for t in cps], "reference": "scaled, BDF, rtol 1e-12, atol 1e-14",
             "cross_check": {"method": "scaled, Adams, rtol 1e-12, atol 1e-14", "relative_difference": cross},
             "load_average": {"start": load_start, "end": os.getloadavg()}}
@@ -400,7 +394,7 @@ def scaling_case(N: int, jit: bool, linear_solver: str, newton_scheme: str = "au
                                     scaled_segment_rhs, simulate)
     from dptco_sym.system import build_system
 
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     system = build_system(parse_scenario(random_regular_doc(N), f"<rr4-{N}>"))
     cl = ClosedLoop(system)
     settings = SimulationSettings(t_end=system.schedule.T + 0.5, jit=jit, linear_solver=linear_solver,
@@ -409,21 +403,23 @@ def scaling_case(N: int, jit: bool, linear_solver: str, newton_scheme: str = "au
     if scheme.startswith("block") or jit:   # compile now, so that build and integration stay apart
         scaled_integrator(cl, settings, np.array([1.0]))
     build = time.perf_counter() - t0
-    X, dS, rhs = scaled_segment_rhs(cl)   # diagnostics, outside the build time
+    child = resource.getrusage(resource.RUSAGE_CHILDREN)
+    build_cpu = time.process_time() - c0 + child.ru_utime + child.ru_stime   # with gcc's
+    X, _, rhs = scaled_segment_rhs(cl)   # diagnostics, outside the build time
     J = ca.jacobian(rhs, X)
     block_nnz = cl.scaled_block_pattern()[0].nnz()
     # the late-phase rate needs a dense eigen-decomposition of the whole Jacobian: skipped at N = 1000
     rate = late_phase_rate(cl) if cl.layout.n_scaled <= RATE_MAX_STATES else None
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     try:
         res = simulate(system, settings)
         failure = None
     except ComputationError as exc:
         res, failure = exc.partial, exc.reason
-    wall = time.perf_counter() - t0
+    wall, cpu = time.perf_counter() - t0, time.process_time() - c0
     s = res.summary()
     return {"N": N, "states": cl.layout.n_scaled, "jac_nnz": int(J.nnz()), "block_nnz": int(block_nnz),
-            "build_s": build, "integrate_s": wall, "nsteps": s["nsteps"], "closest_to_T": s["closest_to_T"],
+            "build_s": build, "build_cpu_s": build_cpu, "integrate_s": wall, "integrate_cpu_s": cpu, "nsteps": s["nsteps"], "closest_to_T": s["closest_to_T"],
             "target_closest": closest, "error_at_T": s["error_at_T"], "late_phase_rate": rate,
             "scaled_error_max": s.get("scaled_error_max"), "failure": failure, "jit": jit,
             "linear_solver": linear_solver, "newton_scheme": newton_scheme, "scheme_used": scheme,
@@ -449,8 +445,9 @@ def _fit(rows: list[dict], lo: int = 26) -> dict | None:
     if len(ok) < 2:
         return None
     x = np.log([r["N"] for r in ok])
-    return {"exponent_integration": float(np.polyfit(x, np.log([r["integrate_s"] for r in ok]), 1)[0]),
-            "exponent_per_step": float(np.polyfit(x, np.log([r["integrate_s"] / r["nsteps"] for r in ok]), 1)[0]),
+    key = "integrate_cpu_s" if all(r.get("integrate_cpu_s") for r in ok) else "integrate_s"
+    return {"exponent_integration": float(np.polyfit(x, np.log([r[key] for r in ok]), 1)[0]), "time": key,
+            "exponent_per_step": float(np.polyfit(x, np.log([r[key] / r["nsteps"] for r in ok]), 1)[0]),
             "exponent_steps": float(np.polyfit(x, np.log([r["nsteps"] for r in ok]), 1)[0]),
             "range": [ok[0]["N"], ok[-1]["N"]]}
 
@@ -564,6 +561,35 @@ def bench_batch(quick: bool) -> dict:
     return out
 
 
+def bench_diffrax(quick: bool) -> dict:
+    """The diffrax peer (optional 'bench' extra) against the same reference, in its own process
+    (JAX's compilation takes minutes); its rows join the work-precision table and figure."""
+    from dptco_sym.scenario import load_scenario
+    from dptco_sym.simulate import SimulationSettings, simulate
+    from dptco_sym.system import build_system
+
+    try:
+        from diffrax_peer import diffrax_runs
+    except ImportError as exc:
+        return {"skipped": str(exc), "rows": []}
+    system = build_system(load_scenario(PAPER))
+    T = system.schedule.T
+    cps = _checkpoints(T)
+    ref = simulate(system, SimulationSettings(multistep="bdf", t_end=T, rtol=1e-12, atol=1e-14,
+                                              max_num_steps=2_000_000), t_eval=cps)
+    ref_err = {t: ref.ybar_error[ref.at(t)] for t in cps}
+    rows = []
+    for rtol in ([1e-6] if quick else [1e-6, 1e-8, 1e-10]):
+        r = diffrax_runs(system, rtol, rtol * 1e-2, cps[:3])
+        errs = {repr(t): _rel(_physical_ybar_error(r["cl"], x), ref_err[t]) for t, x in r["states"].items()
+                if np.all(np.isfinite(x))}
+        rows.append({"method": "diffrax Kvaerno5 + PID (JAX float64, compiled)", "setting": f"rtol {rtol:g}",
+                     "wall_s": r["wall_s"], "cpu_s": r["cpu_s"], "errors": errs, "failure": r.get("failure"),
+                     "nsteps": r.get("nsteps"), "compile_s": r.get("compile_s"), "rtol": rtol})
+        print(f"  diffrax rtol {rtol:g}: {rows[-1]}", flush=True)
+    return {"rows": rows}
+
+
 # ------------------------------------------------------------------ work-precision report
 DEFAULT = "project default"
 
@@ -581,6 +607,10 @@ def _wp_groups(r: dict) -> dict[str, list[dict]]:
     return groups
 
 
+def _cpu(row: dict) -> float:
+    return row.get("cpu_s") or row["wall_s"]
+
+
 def wp_matched(r: dict) -> list[dict]:
     """For each peer and checkpoint: the cheapest setting at least as accurate as the default there."""
     d = _wp_default(r)
@@ -596,12 +626,12 @@ def wp_matched(r: dict) -> list[dict]:
                 continue
             good = [row for row in reach if row["errors"][cp] <= d["errors"][cp]]
             best = min(reach, key=lambda row: row["errors"][cp])
-            entry = {"method": method, "checkpoint": cp, "default_error": d["errors"][cp], "default_wall": d["wall_s"],
-                     "best_error": best["errors"][cp], "best_setting": best["setting"], "best_wall": best["wall_s"]}
+            entry = {"method": method, "checkpoint": cp, "default_error": d["errors"][cp], "default_wall": _cpu(d),
+                     "best_error": best["errors"][cp], "best_setting": best["setting"], "best_wall": _cpu(best)}
             if good:
-                g = min(good, key=lambda row: row["wall_s"])
-                entry.update(matched_setting=g["setting"], matched_wall=g["wall_s"], matched_error=g["errors"][cp],
-                             ratio=g["wall_s"] / d["wall_s"])
+                g = min(good, key=lambda row: _cpu(row))
+                entry.update(matched_setting=g["setting"], matched_wall=_cpu(g), matched_error=g["errors"][cp],
+                             ratio=g["wall_s"] / _cpu(d))
             out.append(entry)
     return out
 
@@ -618,15 +648,15 @@ def wp_figure(r: dict, path: Path) -> None:
     T = 2.0
     for ax, cp in zip(axes[0], cps):
         for method, rows in _wp_groups(r).items():
-            pts = sorted([(row["errors"][cp], row["wall_s"]) for row in rows if cp in row["errors"]
+            pts = sorted([(row["errors"][cp], _cpu(row)) for row in rows if cp in row["errors"]
                           and not row.get("failure")], key=lambda p: p[1])
             if pts:
                 ax.loglog(*zip(*pts), "o-", label=method)
         d = _wp_default(r)
         if cp in d["errors"]:
-            ax.loglog([d["errors"][cp]], [d["wall_s"]], "k*", ms=14, label="project default (dptco simulate)")
+            ax.loglog([d["errors"][cp]], [_cpu(d)], "k*", ms=14, label="project default (dptco simulate)")
         ax.set_xlabel(f"relative error of ybar - z* at T - {T - float(cp):.0e}")
-        ax.set_ylabel("wall time [s]")
+        ax.set_ylabel("CPU time [s]")
         ax.grid(True, which="both", alpha=0.3)
     axes[0][0].legend(fontsize=7)
     fig.suptitle("Work-precision, paper scenario (one process; lower left is better)")
@@ -652,21 +682,21 @@ def wp_markdown(r: dict) -> list[str]:
          "second (compiled) solve, its JAX compilation is given apart. The project rows include everything "
          "simulate() does (building the loop, the integration, the free motion after T for the default).", "",
          "![work-precision](work_precision.png)", "",
-         f"| method | setting | wall [s] | steps | {head} | outcome |",
-         "|---|---|---|---|" + "---|" * len(cps) + "---|"]
+         f"| method | setting | CPU [s] | wall [s] | steps | {head} | outcome |",
+         "|---|---|---|---|---|" + "---|" * len(cps) + "---|"]
     for row in r["rows"]:
         errs = " | ".join(f"{row['errors'][c]:.1e}" if c in row["errors"] else "-" for c in cps)
         steps = row.get("nsteps")
         extra = f" (JAX compile {row['compile_s']:.0f} s)" if row.get("compile_s") else ""
         outcome = "ok" if not row.get("failure") else str(row["failure"]).split(":")[0][:60]
-        L.append(f"| {row['method']} | {row['setting']}{extra} | {row['wall_s']:.3g} | "
+        L.append(f"| {row['method']} | {row['setting']}{extra} | {_cpu(row):.3g} | {row['wall_s']:.3g} | "
                  f"{'-' if steps is None else steps} | {errs} | {outcome} |")
     L += ["", "### Ratios at matched accuracy", "",
           "For each peer and checkpoint: the cheapest setting of the peer whose error there is at most the "
-          "default's, and its wall time over the default's (the default: `dptco simulate examples/paper.toml`, "
+          "default's, and its CPU time over the default's (the default: `dptco simulate examples/paper.toml`, "
           "to T - 1e-9 and on to t_end = 5 s). Where no setting of a peer is as accurate, the table says so and "
           "gives the peer's most accurate setting.", "",
-          "| peer | checkpoint | default error | peer setting at matched accuracy | peer wall [s] | default wall [s] "
+          "| peer | checkpoint | default error | peer setting at matched accuracy | peer CPU [s] | default CPU [s] "
           "| ratio |", "|---|---|---|---|---|---|---|"]
     for m in wp_matched(r):
         cp = f"T - {T - float(m['checkpoint']):.0e}" if float(m["checkpoint"]) > 1.95 else "0.95 T"
@@ -676,13 +706,14 @@ def wp_markdown(r: dict) -> list[str]:
                      f"**{m['ratio']:.1f}x** |")
         else:
             L.append(f"| {m['method']} | {cp} | {m['default_error']:.1e} | none; most accurate: {m['best_setting']} "
-                     f"(error {m['best_error']:.1e}, {m['best_wall']:.3g} s) | - | {m['default_wall']:.3g} | "
+                     f"(error {m['best_error']:.1e}, {m['best_wall']:.3g} s CPU) | - | {m['default_wall']:.3g} | "
                      "not matched |")
     la = r.get("load_average")
     if la:
-        L += ["", f"Load average of the machine (2 cores, shared with other jobs) at the start and end of the "
-              f"run: {la['start'][0]:.1f} and {la['end'][0]:.1f}; absolute times are inflated by that load, the "
-              "ratios within this one process less so.", ""]
+        L += ["", f"Times: the machine (2 cores) was shared with other jobs (load average {la['start'][0]:.1f} at the "
+              f"start of the run and {la['end'][0]:.1f} at its end), which inflates wall times several-fold and "
+              "unevenly; the figure and the ratios therefore use the process's CPU time (every method here runs "
+              "single-threaded), with the wall time beside it in the table.", ""]
     return L
 
 
@@ -694,8 +725,12 @@ def write_markdown(results: dict) -> None:
          f"NumPy {m['numpy']}. Date: {m['date']}. Generated by `python benchmarks/run_benchmarks.py` "
          "(raw numbers in `benchmarks/results.json`).", ""]
     if "workprecision" in results:
-        L += wp_markdown(results["workprecision"])
-        wp_figure(results["workprecision"], ROOT / "docs" / "work_precision.png")
+        wp = dict(results["workprecision"])
+        wp["rows"] = wp["rows"] + results.get("diffrax", {}).get("rows", [])
+        L += wp_markdown(wp)
+        if results.get("diffrax", {}).get("skipped"):
+            L += [f"diffrax: not run ({results['diffrax']['skipped']}).", ""]
+        wp_figure(wp, ROOT / "docs" / "work_precision.png")
     if "methods" in results:
         r = results["methods"]
         L += ["## Methods on the paper scenario", "",
@@ -718,18 +753,23 @@ def write_markdown(results: dict) -> None:
         r = results["scaling"]
         L += ["## Scaling over N (random 4-regular graphs, scaled method, newton_scheme auto)", "",
               "Seeded random 4-regular graphs, the paper's gains and objective without formation, initial positions "
-              "uniform in [-3, 3]^2 (seeded), theta_hat(t0) = [2, 2, 2]. newton_scheme auto: direct sparse QR "
-              "below 200 states (N = 6), `block-direct` from there: modified Newton with the per-agent block-diagonal "
-              "matrix (compiled; its compile time is in the build column). "
-              "Late-phase rate: largest real part of the linearised mu-clock loop (`dptco_sym.linear`); "
-              "positive means the scaled errors grow like exp(rate s).", ""]
-        for key, title in (("full", "to T - 1e-9 (the issue's horizon)"), ("short", "to T - 1e-3")):
+              "uniform in [-3, 3]^2 (seeded), theta_hat(t0) = [2, 2, 2], to T - 1e-9. Every N runs in its own "
+              "process with an empty compilation cache (`DPTCO_JIT_CACHE`), so the build column is a cold build: "
+              "the system, the mapped per-agent closed loop, and gcc compiling its block Newton library. From 200 "
+              "states (all N here) newton_scheme auto is `block-direct`: modified Newton with the per-agent "
+              "block-diagonal matrix, on the vector field formulated once per agent and applied with CasADi `map` "
+              "(docs/numerics.md), so the generated C does not grow with N. Late-phase rate: largest real part of "
+              "the linearised mu-clock loop (`dptco_sym.linear`; skipped above 2500 states, where its dense "
+              "eigenvalues cost minutes); positive means the scaled errors grow like exp(rate s). Peak RSS is the "
+              "whole case's process, including the diagnostics.", ""]
+        for key, title in (("full", "to T - 1e-9"),):
             if key not in r:
                 continue
             L += [f"### {title}", "",
-                  "| N | states | Jacobian nnz | block nnz | late-phase rate | build [s] | integration [s] | steps | "
-                  "per step [us] | peak RSS [MiB] | reached T - t | error there | outcome |",
-                  "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+                  "| N | states | Jacobian nnz | block nnz | late-phase rate | build wall [s] | build CPU [s] | "
+                  "integration wall [s] | integration CPU [s] | steps | CPU per step [us] | peak RSS [MiB] | "
+                  "reached T - t | error there | outcome |",
+                  "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
             for row in r[key]["rows"]:
                 if row.get("integrate_s") is None:
                     L.append(f"| {row['N']} | crashed: {row.get('failure')} |||||||||||| ")
@@ -737,33 +777,25 @@ def write_markdown(results: dict) -> None:
                 outcome = "ok" if not row["failure"] else row["failure"].split(":")[0]
                 err = "-" if row["error_at_T"] is None else f"{row['error_at_T']:.1e}"
                 L.append(f"| {row['N']} | {row['states']} | {row['jac_nnz']} | {row['block_nnz']} | "
-                         f"{'-' if row['late_phase_rate'] is None else format(row['late_phase_rate'], '.3g')} | {row['build_s']:.1f} | {row['integrate_s']:.1f} | "
-                         f"{row['nsteps']} | {1e6 * row['integrate_s'] / row['nsteps']:.0f} | "
+                         f"{'-' if row['late_phase_rate'] is None else format(row['late_phase_rate'], '.3g')} | "
+                         f"{row['build_s']:.1f} | {row.get('build_cpu_s', float('nan')):.1f} | "
+                         f"{row['integrate_s']:.1f} | {row.get('integrate_cpu_s', float('nan')):.1f} | "
+                         f"{row['nsteps']} | {1e6 * row.get('integrate_cpu_s', row['integrate_s']) / row['nsteps']:.0f} | "
                          f"{row['max_rss_MiB']:.0f} | {row['closest_to_T']:.2g} | {err} | {outcome} |")
             f = r[key].get("fit")
             if f:
-                L += ["", f"Fitted exponents between N = {f['range'][0]} and {f['range'][1]} (completed runs): "
+                L += ["", f"Fitted exponents between N = {f['range'][0]} and {f['range'][1]} (completed runs, "
+                      f"{'CPU' if f.get('time') == 'integrate_cpu_s' else 'wall'} time): "
                       f"integration time **N^{f['exponent_integration']:.2f}**, steps N^{f['exponent_steps']:.2f}, "
                       f"time per step N^{f['exponent_per_step']:.2f}.", ""]
             else:
                 L.append("")
-        full = r.get("full", {}).get("rows", [])
-        done = [row for row in full if row.get("integrate_s") and not row.get("failure")]
-        if done and max(row["N"] for row in done) >= 200:
-            big = max(done, key=lambda row: row["N"])
-            L += [f"N = {big['N']} completes the issue's horizon: T - {big['closest_to_T']:.2g} reached, error at T "
-                  f"{big['error_at_T']:.1e}, {big['integrate_s']:.0f} s of integration.", ""]
-        L += ["Reading: the late-phase rate is positive from N = 26 on: with the paper's gains the late phase is "
-              "stable only when every nonzero Laplacian eigenvalue lies in about (0.883, 7.12) (docs/numerics.md), "
-              "and these graphs have (lambda_2, lambda_N) = (1.22, 7.21), (0.74, 7.17), (0.64, 7.34) and (0.61, 7.36) "
-              "at N = 26, 52, 100 and 200. The scaled errors grow (max |e~_r| "
-              "2.4e8 at N = 200) while the physical error still reaches zero. Before the absolute tolerance was "
-              "made relative to the largest scaled error (`atol_norm`), that growth made the integrator follow a "
-              "noise-level adaptation oscillation and N = 100 ran out of steps near T - 6e-7. Build time is "
-              "dominated by gcc compiling the generated C (block Newton library) into an empty cache; the library is "
-              "cached by expression hash, so the T - 1e-3 runs reuse those of the T - 1e-9 runs.", ""]
+        if r.get("note"):
+            L += [r["note"], ""]
     if "solvers" in results:
         L += ["## Newton schemes and linear solvers (full horizon)", "",
+              "Measured before the block schemes moved to the mapped per-agent formulation (same equations and "
+              "Newton matrices, agent-by-agent generated code); the comparison between the schemes stands.", "",
               "| N | newton_scheme | linear_solver | integration [s] | steps | per step [us] | outcome |",
               "|---|---|---|---|---|---|---|"]
         for row in results["solvers"]["rows"]:
@@ -814,7 +846,7 @@ def write_markdown(results: dict) -> None:
 def main() -> int:
     ap = argparse.ArgumentParser()
     ap.add_argument("--quick", action="store_true")
-    ap.add_argument("--only", nargs="*", choices=["workprecision", "methods", "scaling", "solvers", "cycles", "batch"])
+    ap.add_argument("--only", nargs="*", choices=["workprecision", "diffrax", "methods", "scaling", "solvers", "cycles", "batch"])
     ap.add_argument("--case", type=int)
     ap.add_argument("--jit", type=int, default=0)
     ap.add_argument("--ls", default="qr")
@@ -831,12 +863,14 @@ def main() -> int:
         return 0
     if args.ns:
         SCALING_NS[:] = args.ns
-    results = json.loads(RESULTS.read_text()) if RESULTS.exists() else {}
-    results["machine"] = machine()
-    sections = args.only or ["workprecision", "scaling", "batch"]
+    sections = args.only or ["workprecision", "diffrax", "scaling", "batch"]
     for name in sections:
         print(f"[{name}]", flush=True)
-        results[name] = globals()[f"bench_{name}"](args.quick)
+        out = globals()[f"bench_{name}"](args.quick)
+        # re-read before writing: sections may run in separate processes side by side
+        results = json.loads(RESULTS.read_text()) if RESULTS.exists() else {}
+        results["machine"] = machine()
+        results[name] = out
         RESULTS.write_text(json.dumps(results, indent=2, default=float) + "\n")
         write_markdown(results)
     return 0

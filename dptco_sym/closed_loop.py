@@ -312,7 +312,7 @@ class ClosedLoop:
         graph coupling (A kron I_n) X_r and the mean of e~_v as sparse products outside it. Its size, and
         the C generated from it, do not grow with N. Same equations as :attr:`scaled`."""
         L, g = self.layout, self.gains
-        N, n, p = L.N, L.n, L.p
+        N, n = L.N, L.n
         sl = L.scaled_slices()
         f, _, _ = self._agent_scaled
         Xa, nbr, ell, m, P = self._agent_inputs(X)
