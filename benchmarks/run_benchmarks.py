@@ -1,18 +1,22 @@
-"""Benchmarks of issue 6, run by hand: ``python benchmarks/run_benchmarks.py [--quick] [--only SECTION]``.
+"""Benchmarks, run by hand: ``python benchmarks/run_benchmarks.py [--quick] [--only SECTION]``.
 
-Sections (all in one process per section, on one machine; memory cases in subprocesses):
+Sections (each in one process; the scaling cases each in a fresh subprocess):
 
-methods  the paper scenario: scaled to T - 1e-9 and to t_end, physical to T - 1e-3, rk4 at
-         h = 1e-5 as far as it gets and to 0.995 T, SciPy solve_ivp (Radau, CasADi Jacobian) on the
-         physical formulation to 0.95 T; errors at t = 0.95 T against a tight-tolerance reference
-scaling  random 4-regular graphs N = 6, 26, 52, 100, 200 to T - 1e-9 and to T - 1e-3: build time,
-         integration time, memory, Jacobian nnz, late-phase growth rate of the scaled errors
-solvers  Newton schemes and CasADi linear solvers at N = 26 and 52
-cycles   C_N with the paper's gains: largest N with bounded scaled errors; verifier's c against lambda_2
-batch    100 runs of the paper scenario, serial against both cores
+workprecision  the paper scenario, every method at several tolerances or step sizes: the project's
+               scaled method (default, Adams/BDF switch, BDF only), plain CVODES in physical time,
+               RK4 as one compiled mapaccum, SciPy solve_ivp Radau and LSODA with the CasADi
+               Jacobian; relative error of ybar - z* at 0.95 T, T - 1e-2, T - 1e-3, T - 1e-6
+               against a tight reference cross-checked by a second method
+diffrax        the diffrax peer (Kvaerno5, PID controller, JAX float64) against the same reference
+scaling        random 4-regular graphs N = 26 ... 1000 to T - 1e-9 from a cold compilation cache:
+               build and integration time (wall and CPU), steps, memory, Jacobian nnz, late-phase rate
+solvers        Newton schemes and CasADi linear solvers at N = 26 and 52
+cycles         C_N with the paper's gains: largest N with bounded scaled errors; c against lambda_2
+batch          runs of the paper scenario: serial, a 2-process pool, a dask LocalCluster (2 workers)
 
 Results go to benchmarks/results.json; docs/benchmarks.md is regenerated from them.
-Needs the 'bench' extra (networkx for the random regular graphs).
+Needs the 'bench' extra (networkx for the random regular graphs, jax and diffrax for that peer,
+dask[distributed] for the LocalCluster).
 """
 from __future__ import annotations
 
@@ -73,106 +77,9 @@ def machine() -> dict:
             "casadi": casadi.__version__, "numpy": np.__version__, "date": date.today().isoformat()}
 
 
-# ------------------------------------------------------------------ methods
-def bench_methods(quick: bool) -> dict:
-    from dptco_sym.closed_loop import ClosedLoop
-    from dptco_sym.errors import ComputationError
-    from dptco_sym.scenario import parse_scenario
-    from dptco_sym.simulate import SimulationSettings, simulate
-    from dptco_sym.system import build_system
-
-    system = build_system(parse_scenario(paper_doc(), str(PAPER)))
-    T = system.schedule.T
-    t_cmp = 0.95 * T
-    ref = simulate(system, SimulationSettings(rtol=1e-12, atol=1e-14, max_num_steps=2_000_000), t_eval=[t_cmp])
-    k_ref = ref.at(t_cmp)
-
-    def err(res):
-        try:
-            k = res.at(t_cmp)
-        except KeyError:
-            return None
-        return float(max(np.max(np.abs(getattr(res, n)[k] - getattr(ref, n)[k_ref])) for n in ("y", "varpi", "v")))
-
-    rows = []
-
-    def run(label, settings, reached_key="closest_to_T"):
-        t0 = time.perf_counter()
-        try:
-            res = simulate(system, settings, t_eval=[t_cmp])
-            failure = None
-        except ComputationError as exc:
-            res, failure = exc.partial, exc.reason
-        wall = time.perf_counter() - t0
-        s = res.stats
-        pre = res.pre_T
-        t_last = float(res.t[pre][-1])
-        rows.append({"label": label, "method": settings.method, "jit": settings.jit, "wall_s": wall,
-                     "reached_T_minus": float(T - t_last) if settings.method != "scaled" else res.closest_to_T,
-                     "nsteps": int(s.get("nsteps", 0)), "nfevals": int(s.get("nfevals", 0)),
-                     "njevals": int(s.get("njevals", 0)), "error_at_095T": err(res), "failure": failure,
-                     "error_at_T": res.error_at_T})
-        print(f"  {label}: {wall:.2f} s, {rows[-1]['nsteps']} steps, reached T - {rows[-1]['reached_T_minus']:.3g}, "
-              f"error {rows[-1]['error_at_095T']}", flush=True)
-
-    base = dict(t_end=T)
-    run("scaled, to T - 1e-9", SimulationSettings(**base))
-    run("scaled, to T - 1e-9, compiled", SimulationSettings(jit=True, **base))
-    run("scaled, to T - 1e-9, compiled (cached)", SimulationSettings(jit=True, **base))
-    run("scaled, to t_end = 5 s, compiled", SimulationSettings(jit=True, t_end=5.0))
-    run("physical, to T - 1e-3, compiled", SimulationSettings(method="physical", physical_stop=1e-3, jit=True,
-                                                             max_num_steps=5_000_000, **base))
-    run("rk4 h = 1e-5, to 0.995 T, compiled", SimulationSettings(method="rk4", physical_stop=0.005 * T, jit=True,
-                                                                **base))
-    run("rk4 h = 1e-5, as far as it gets, compiled", SimulationSettings(method="rk4", physical_stop=1e-6, jit=True,
-                                                                       **base))
-    # SciPy Radau on the physical formulation with the CasADi Jacobian, to 0.95 T
-    from scipy.integrate import solve_ivp
-    import casadi as ca
-
-    cl = ClosedLoop(system)
-    x = ca.SX.sym("x", cl.layout.n_physical)
-    t = ca.SX.sym("t")
-    f = ca.Function("f", [t, x], [cl.physical(t, x)])
-    jac = ca.Function("j", [t, x], [ca.jacobian(cl.physical(t, x), x)])
-    counts = {"f": 0, "j": 0}
-
-    def fun(tt, xx):
-        counts["f"] += 1
-        return np.asarray(f(tt, xx)).ravel()
-
-    def jfun(tt, xx):
-        counts["j"] += 1
-        return np.asarray(jac(tt, xx))
-
-    t0 = time.perf_counter()
-    sol = solve_ivp(fun, (0.0, t_cmp), cl.initial_physical(), method="Radau", jac=jfun, rtol=1e-10, atol=1e-12,
-                    t_eval=[t_cmp])
-    wall = time.perf_counter() - t0
-    sl = cl.layout.physical_slices()
-    xe = sol.y[:, -1]
-    e = max(np.max(np.abs(xe[sl[k]].reshape(6, 2) - getattr(ref, n)[k_ref]))
-            for k, n in (("q", "y"), ("varpi", "varpi"), ("v", "v")))
-    rows.append({"label": "scipy solve_ivp Radau (CasADi Jacobian), to 0.95 T", "method": "scipy-radau", "jit": False,
-                 "wall_s": wall, "reached_T_minus": float(T - sol.t[-1]), "nsteps": int(len(sol.t) and sol.nfev),
-                 "nfevals": counts["f"], "njevals": counts["j"], "error_at_095T": float(e),
-                 "failure": None if sol.success else sol.message, "error_at_T": None})
-    rows[-1]["nsteps"] = None  # solve_ivp does not report steps; nfev/njev are exact counts
-    print(f"  scipy Radau: {wall:.2f} s, {counts['f']} f, {counts['j']} J, error {e:.3g}", flush=True)
-    by = {r["label"]: r for r in rows}
-    ratios = {
-        "scaled(T-1e-9) vs physical(T-1e-3)": by["physical, to T - 1e-3, compiled"]["wall_s"]
-        / by["scaled, to T - 1e-9, compiled (cached)"]["wall_s"],
-        "scaled(T-1e-9) vs rk4(0.995T)": by["rk4 h = 1e-5, to 0.995 T, compiled"]["wall_s"]
-        / by["scaled, to T - 1e-9, compiled (cached)"]["wall_s"],
-    }
-    return {"rows": rows, "ratios": ratios, "reference": "scaled, rtol 1e-12, atol 1e-14",
-            "tolerances": "rtol 1e-10, atol 1e-12 for every CVODES run"}
-
-
 # ------------------------------------------------------------------ work-precision
-WP_TIME_LIMIT = 60.0   #: CPU seconds a SciPy run may take before it is stopped (reported as such)
-PHYSICAL_MAX_STEPS = 500_000   #: plain CVODES steps per output segment (rtol 1e-10 needs 14.8 M in all)
+WP_TIME_LIMIT = 15.0   #: CPU seconds a SciPy run may take before it is stopped (reported as such)
+PHYSICAL_MAX_STEPS = 100_000   #: plain CVODES steps per output segment (rtol 1e-10 needs 14.8 M in all)
 
 
 def _checkpoints(T: float) -> list[float]:
@@ -731,24 +638,6 @@ def write_markdown(results: dict) -> None:
         if results.get("diffrax", {}).get("skipped"):
             L += [f"diffrax: not run ({results['diffrax']['skipped']}).", ""]
         wp_figure(wp, ROOT / "docs" / "work_precision.png")
-    if "methods" in results:
-        r = results["methods"]
-        L += ["## Methods on the paper scenario", "",
-              f"Tolerances: {r['tolerances']}. Error: max abs difference of y, varpi, v at t = 0.95 T = 1.9 s "
-              f"against the reference ({r['reference']}). The scaled runs' atol acts relative to the largest scaled "
-              "error (`atol_norm`, docs/numerics.md).", "",
-              "| run | wall [s] | reached T - t | steps | RHS evals | Jacobian evals | error at 0.95 T | outcome |",
-              "|---|---|---|---|---|---|---|---|"]
-        for row in r["rows"]:
-            err = "-" if row["error_at_095T"] is None else f"{row['error_at_095T']:.1e}"
-            steps = "-" if row["nsteps"] is None else f"{row['nsteps']}"
-            outcome = "ok" if not row["failure"] else row["failure"].split(":")[0]
-            L.append(f"| {row['label']} | {row['wall_s']:.2f} | {row['reached_T_minus']:.2g} | {steps} | "
-                     f"{row['nfevals']} | {row['njevals']} | {err} | {outcome} |")
-        L += ["", "Ratios measured in that run:", ""]
-        for k, v in r["ratios"].items():
-            L.append(f"- {k}: **{v:.1f}x**")
-        L.append("")
     if "scaling" in results:
         r = results["scaling"]
         L += ["## Scaling over N (random 4-regular graphs, scaled method, newton_scheme auto)", "",
@@ -846,7 +735,7 @@ def write_markdown(results: dict) -> None:
 def main() -> int:
     ap = argparse.ArgumentParser()
     ap.add_argument("--quick", action="store_true")
-    ap.add_argument("--only", nargs="*", choices=["workprecision", "diffrax", "methods", "scaling", "solvers", "cycles", "batch"])
+    ap.add_argument("--only", nargs="*", choices=["workprecision", "diffrax", "scaling", "solvers", "cycles", "batch"])
     ap.add_argument("--case", type=int)
     ap.add_argument("--jit", type=int, default=0)
     ap.add_argument("--ls", default="qr")

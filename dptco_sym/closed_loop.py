@@ -1,11 +1,11 @@
 """The closed loop (eq:dot_varpi)-(eq:dot_hat_theta) as CasADi expressions.
 
-Two formulations of the same dynamics (DESIGN.md, "Numerics"):
+Two formulations of the same dynamics (docs/numerics.md):
 
 ``physical``: time t, state ``x = [varpi; v; q; qdot; theta_hat]`` (block-major,
 agent-major inside each block), with the controller (eq:pi^i), (eq:z_1^i),
 (eq:z_2^i), (eq:varsigma^i) and the auxiliary systems acting on
-``ybar = y - omega`` (NOTES.md, simulation section).
+``ybar = y - omega`` (the optimisation coordinates of the objectives).
 
 ``scaled``: the mu-clock ``ds = mu dt`` and the prescribed-time mapped errors
 (eq:tilde_e_r), state ``X = [e~_varpi; e~_v; e~_s1; e~_s2; theta_hat; ell; m]`` with
@@ -431,7 +431,7 @@ class ClosedLoop:
     # ----------------------------------------------------- after T
     @cached_property
     def free(self) -> ca.Function:
-        """After T (NOTES.md point 6): tau = 0, M qddot = -C qdot; state [q; qdot]."""
+        """After T: tau = 0, M qddot = -C qdot; state [q; qdot]."""
         L = self.layout
         N, n = L.N, L.n
         x = ca.SX.sym("x", 2 * N * n)

@@ -16,7 +16,7 @@ Methods (``SimulationSettings.method``):
     becomes unstable shortly before T, where the closed loop's fast modes grow like mu.
 
 After the pre-T phase the auxiliary states and theta_hat are frozen, tau = 0 and
-the arms follow their free dynamics to t_end (NOTES.md point 6). No integrator
+the arms follow their free dynamics to t_end. No integrator
 ever steps past T: each call ends at the end of its segment and CVODES stops
 exactly there (checked in the tests).
 
@@ -85,7 +85,7 @@ class SimulationSettings:
 
 @dataclass
 class SimulationResult:
-    """A closed-loop trajectory with CONTRACT.md's names; arrays are (K, N, n) or (K, N, p)."""
+    """A closed-loop trajectory with the names of the documented outputs; arrays are (K, N, n) or (K, N, p)."""
 
     method: str
     t: np.ndarray
@@ -111,7 +111,7 @@ class SimulationResult:
     settings: SimulationSettings | None = None
 
     def summary(self) -> dict:
-        """CONTRACT.md's summary.json (floats, None where undefined)."""
+        """The summary.json document (floats, None where undefined)."""
         def num(x):
             return None if x is None or not math.isfinite(float(x)) else float(x)
         err_end = None

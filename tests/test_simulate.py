@@ -1,4 +1,4 @@
-"""Issue 4: closed-loop simulation through T (scaled vs physical, invariants, failures)."""
+"""Closed-loop simulation through T (scaled vs physical, invariants, failures)."""
 from __future__ import annotations
 
 import json

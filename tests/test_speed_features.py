@@ -1,4 +1,4 @@
-"""Issue 6 features: compiled fast path, sparse Jacobian, batched runs (timings live in benchmarks/)."""
+"""Speed features: compiled fast path, sparse Jacobian, batched runs (timings live in benchmarks/)."""
 from __future__ import annotations
 
 import json
