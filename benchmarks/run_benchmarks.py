@@ -431,7 +431,7 @@ def bench_cycles(quick: bool) -> dict:
 
 
 # ------------------------------------------------------------------ batch
-BATCH_RUNS = 30
+BATCH_RUNS = 20
 
 
 def bench_batch(quick: bool) -> dict:
