@@ -486,7 +486,7 @@ def bench_diffrax(quick: bool) -> dict:
                                               max_num_steps=2_000_000), t_eval=cps)
     ref_err = {t: ref.ybar_error[ref.at(t)] for t in cps}
     rows = []
-    for rtol in ([1e-6] if quick else [1e-6, 1e-8, 1e-10]):
+    for rtol in ([1e-6] if quick else [1e-6, 1e-8]):
         r = diffrax_runs(system, rtol, rtol * 1e-2, cps[:3])
         errs = {repr(t): _rel(_physical_ybar_error(r["cl"], x), ref_err[t]) for t, x in r["states"].items()
                 if np.all(np.isfinite(x))}
@@ -514,6 +514,10 @@ def _wp_groups(r: dict) -> dict[str, list[dict]]:
     return groups
 
 
+def _cp_label(cp: str, T: float = 2.0) -> str:
+    return "0.95 T" if float(cp) < 1.95 else f"T - {T - float(cp):.0e}"
+
+
 def _cpu(row: dict) -> float:
     return row.get("cpu_s") or row["wall_s"]
 
@@ -528,7 +532,7 @@ def wp_matched(r: dict) -> list[dict]:
         for cp in r["checkpoints"]:
             if cp not in d["errors"]:
                 continue
-            reach = [row for row in rows if cp in row["errors"] and not row.get("failure")]
+            reach = [row for row in rows if cp in row["errors"]]   # errors only where the run got to
             if not reach:
                 continue
             good = [row for row in reach if row["errors"][cp] <= d["errors"][cp]]
@@ -538,7 +542,7 @@ def wp_matched(r: dict) -> list[dict]:
             if good:
                 g = min(good, key=lambda row: _cpu(row))
                 entry.update(matched_setting=g["setting"], matched_wall=_cpu(g), matched_error=g["errors"][cp],
-                             ratio=g["wall_s"] / _cpu(d))
+                             ratio=_cpu(g) / _cpu(d))
             out.append(entry)
     return out
 
@@ -549,20 +553,19 @@ def wp_figure(r: dict, path: Path) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    cps = [cp for cp in r["checkpoints"] if float(cp) < 1.9999]   # T - 1e-2 and T - 1e-3
-    cps = [c for c in cps if abs(float(c) - 1.9) > 1e-9] or cps
-    fig, axes = plt.subplots(1, len(cps), figsize=(6 * len(cps), 4.8), squeeze=False)
+    cps = r["checkpoints"][:3]   # 0.95 T, T - 1e-2, T - 1e-3
+    fig, axes = plt.subplots(1, len(cps), figsize=(5.5 * len(cps), 4.8), squeeze=False)
     T = 2.0
     for ax, cp in zip(axes[0], cps):
-        for method, rows in _wp_groups(r).items():
-            pts = sorted([(row["errors"][cp], _cpu(row)) for row in rows if cp in row["errors"]
-                          and not row.get("failure")], key=lambda p: p[1])
+        for k, (method, rows) in enumerate(_wp_groups(r).items()):
+            pts = sorted([(row["errors"][cp], _cpu(row)) for row in rows if cp in row["errors"]])
             if pts:
-                ax.loglog(*zip(*pts), "o-", label=method)
+                ax.loglog(*zip(*pts), "o-", color=f"C{k}", label=method)
         d = _wp_default(r)
         if cp in d["errors"]:
             ax.loglog([d["errors"][cp]], [_cpu(d)], "k*", ms=14, label="project default (dptco simulate)")
-        ax.set_xlabel(f"relative error of ybar - z* at T - {T - float(cp):.0e}")
+        where = "0.95 T" if float(cp) < 1.95 else f"T - {T - float(cp):.0e}"
+        ax.set_xlabel(f"relative error of ybar - z* at {where}")
         ax.set_ylabel("CPU time [s]")
         ax.grid(True, which="both", alpha=0.3)
     axes[0][0].legend(fontsize=7)
@@ -598,6 +601,30 @@ def wp_markdown(r: dict) -> list[str]:
         outcome = "ok" if not row.get("failure") else str(row["failure"]).split(":")[0][:60]
         L.append(f"| {row['method']} | {row['setting']}{extra} | {_cpu(row):.3g} | {row['wall_s']:.3g} | "
                  f"{'-' if steps is None else steps} | {errs} | {outcome} |")
+    d = _wp_default(r)
+    groups = _wp_groups(r)
+    cp3 = next((c for c in cps if abs(float(c) - (T - 1e-3)) < 1e-12), None)
+    phys = [row for row in groups.get("plain CVODES (physical t, BDF, compiled)", []) if cp3 in row["errors"]]
+    rk4 = [row for row in groups.get("RK4 (compiled mapaccum, integration only)", []) if row.get("h") == 1e-5]
+    L += ["", "### The default against the two targets", ""]
+    if phys and cp3 in d["errors"]:
+        best = min(phys, key=lambda row: row["errors"][cp3])
+        verdict = "more accurate" if d["errors"][cp3] < best["errors"][cp3] else "NOT more accurate"
+        L.append(f"- At T - 1e-3 the default's error is {d['errors'][cp3]:.1e}; the most accurate plain-CVODES "
+                 f"setting there ({best['setting']}) has {best['errors'][cp3]:.1e}: the default is **{verdict}** "
+                 "than every plain-CVODES setting.")
+    if rk4:
+        k = rk4[0]
+        ratio = _cpu(k) / _cpu(d)
+        acc = all(d["errors"].get(c, np.inf) <= e for c, e in k["errors"].items())
+        L.append(f"- RK4 at h = 1e-5 to 0.995 T takes {_cpu(k):.3g} s CPU (integration only) against the "
+                 f"default's {_cpu(d):.3g} s (the whole run to t_end): **{ratio:.1f}x**, "
+                 + ("at equal or better accuracy at both checkpoints."
+                    if acc else "and the default is less accurate at "
+                    + ", ".join(f"{_cp_label(c)} ({d['errors'].get(c, float('nan')):.1e} against {e:.1e})"
+                                for c, e in k["errors"].items() if d["errors"].get(c, np.inf) > e)
+                    + ", more accurate at the others.")
+                 + (" The 10x target is not met." if ratio < 10 else " The 10x target is met."))
     L += ["", "### Ratios at matched accuracy", "",
           "For each peer and checkpoint: the cheapest setting of the peer whose error there is at most the "
           "default's, and its CPU time over the default's (the default: `dptco simulate examples/paper.toml`, "
@@ -727,6 +754,10 @@ def write_markdown(results: dict) -> None:
                      "not included.")
         elif dk:
             L.append(f"- dask: skipped ({dk['skipped']}).")
+        if r.get("load_average"):
+            L += ["", f"Wall times on a machine shared with other jobs (load average {r['load_average'][0]:.1f} on its 2 "
+                  "cores at the end): a speed-up above 2 on 2 cores shows how much the load moved between the "
+                  "serial and the parallel runs, so these speed-ups are indicative only."]
         L.append("")
     (ROOT / "docs").mkdir(exist_ok=True)
     (ROOT / "docs" / "benchmarks.md").write_text("\n".join(L) + "\n")
