@@ -1,18 +1,22 @@
-"""Benchmarks of issue 6, run by hand: ``python benchmarks/run_benchmarks.py [--quick] [--only SECTION]``.
+"""Benchmarks, run by hand: ``python benchmarks/run_benchmarks.py [--quick] [--only SECTION]``.
 
-Sections (all in one process per section, on one machine; memory cases in subprocesses):
+Sections (each in one process; the scaling cases each in a fresh subprocess):
 
-methods  the paper scenario: scaled to T - 1e-9 and to t_end, physical to T - 1e-3, rk4 at
-         h = 1e-5 as far as it gets and to 0.995 T, SciPy solve_ivp (Radau, CasADi Jacobian) on the
-         physical formulation to 0.95 T; errors at t = 0.95 T against a tight-tolerance reference
-scaling  random 4-regular graphs N = 6, 26, 52, 100, 200 to T - 1e-9 and to T - 1e-3: build time,
-         integration time, memory, Jacobian nnz, late-phase growth rate of the scaled errors
-solvers  Newton schemes and CasADi linear solvers at N = 26 and 52
-cycles   C_N with the paper's gains: largest N with bounded scaled errors; verifier's c against lambda_2
-batch    100 runs of the paper scenario, serial against both cores
+workprecision  the paper scenario, every method at several tolerances or step sizes: the project's
+               scaled method (default, Adams/BDF switch, BDF only), plain CVODES in physical time,
+               RK4 as one compiled mapaccum, SciPy solve_ivp Radau and LSODA with the CasADi
+               Jacobian; relative error of ybar - z* at 0.95 T, T - 1e-2, T - 1e-3, T - 1e-6
+               against a tight reference cross-checked by a second method
+diffrax        the diffrax peer (Kvaerno5, PID controller, JAX float64) against the same reference
+scaling        random 4-regular graphs N = 26 ... 1000 to T - 1e-9 from a cold compilation cache:
+               build and integration time (wall and CPU), steps, memory, Jacobian nnz, late-phase rate
+solvers        Newton schemes and CasADi linear solvers at N = 26 and 52
+cycles         C_N with the paper's gains: largest N with bounded scaled errors; c against lambda_2
+batch          runs of the paper scenario: serial, a 2-process pool, a dask LocalCluster (2 workers)
 
 Results go to benchmarks/results.json; docs/benchmarks.md is regenerated from them.
-Needs the 'bench' extra (networkx for the random regular graphs).
+Needs the 'bench' extra (networkx for the random regular graphs, jax and diffrax for that peer,
+dask[distributed] for the LocalCluster).
 """
 from __future__ import annotations
 
@@ -73,101 +77,211 @@ def machine() -> dict:
             "casadi": casadi.__version__, "numpy": np.__version__, "date": date.today().isoformat()}
 
 
-# ------------------------------------------------------------------ methods
-def bench_methods(quick: bool) -> dict:
-    from dptco_sym.closed_loop import ClosedLoop
-    from dptco_sym.errors import ComputationError
-    from dptco_sym.scenario import parse_scenario
-    from dptco_sym.simulate import SimulationSettings, simulate
-    from dptco_sym.system import build_system
+# ------------------------------------------------------------------ work-precision
+WP_TIME_LIMIT = 15.0   #: CPU seconds a SciPy run may take before it is stopped (reported as such)
+PHYSICAL_MAX_STEPS = 100_000   #: plain CVODES steps per output segment (rtol 1e-10 needs 14.8 M in all)
 
-    system = build_system(parse_scenario(paper_doc(), str(PAPER)))
-    T = system.schedule.T
-    t_cmp = 0.95 * T
-    ref = simulate(system, SimulationSettings(rtol=1e-12, atol=1e-14, max_num_steps=2_000_000), t_eval=[t_cmp])
-    k_ref = ref.at(t_cmp)
 
-    def err(res):
-        try:
-            k = res.at(t_cmp)
-        except KeyError:
-            return None
-        return float(max(np.max(np.abs(getattr(res, n)[k] - getattr(ref, n)[k_ref])) for n in ("y", "varpi", "v")))
+def _checkpoints(T: float) -> list[float]:
+    return [0.95 * T, T - 1e-2, T - 1e-3, T - 1e-6]
 
-    rows = []
 
-    def run(label, settings, reached_key="closest_to_T"):
-        t0 = time.perf_counter()
-        try:
-            res = simulate(system, settings, t_eval=[t_cmp])
-            failure = None
-        except ComputationError as exc:
-            res, failure = exc.partial, exc.reason
-        wall = time.perf_counter() - t0
-        s = res.stats
-        pre = res.pre_T
-        t_last = float(res.t[pre][-1])
-        rows.append({"label": label, "method": settings.method, "jit": settings.jit, "wall_s": wall,
-                     "reached_T_minus": float(T - t_last) if settings.method != "scaled" else res.closest_to_T,
-                     "nsteps": int(s.get("nsteps", 0)), "nfevals": int(s.get("nfevals", 0)),
-                     "njevals": int(s.get("njevals", 0)), "error_at_095T": err(res), "failure": failure,
-                     "error_at_T": res.error_at_T})
-        print(f"  {label}: {wall:.2f} s, {rows[-1]['nsteps']} steps, reached T - {rows[-1]['reached_T_minus']:.3g}, "
-              f"error {rows[-1]['error_at_095T']}", flush=True)
+def _rel(e: np.ndarray, e_ref: np.ndarray) -> float:
+    """Relative error of ybar - z* (all agents) against the reference's."""
+    return float(np.linalg.norm(e - e_ref) / np.linalg.norm(e_ref))
 
-    base = dict(t_end=T)
-    run("scaled, to T - 1e-9", SimulationSettings(**base))
-    run("scaled, to T - 1e-9, compiled", SimulationSettings(jit=True, **base))
-    run("scaled, to T - 1e-9, compiled (cached)", SimulationSettings(jit=True, **base))
-    run("scaled, to t_end = 5 s, compiled", SimulationSettings(jit=True, t_end=5.0))
-    run("physical, to T - 1e-3, compiled", SimulationSettings(method="physical", physical_stop=1e-3, jit=True,
-                                                             max_num_steps=5_000_000, **base))
-    run("rk4 h = 1e-5, to 0.995 T, compiled", SimulationSettings(method="rk4", physical_stop=0.005 * T, jit=True,
-                                                                **base))
-    run("rk4 h = 1e-5, as far as it gets, compiled", SimulationSettings(method="rk4", physical_stop=1e-6, jit=True,
-                                                                       **base))
-    # SciPy Radau on the physical formulation with the CasADi Jacobian, to 0.95 T
-    from scipy.integrate import solve_ivp
+
+def _res_errors(res, ref_err: dict) -> dict:
+    out = {}
+    for t, e_ref in ref_err.items():
+        k = np.nonzero(np.isclose(res.t, t, rtol=0, atol=1e-13))[0]
+        if k.size and res.pre_T[k[0]]:
+            out[repr(t)] = _rel(res.ybar_error[k[0]], e_ref)
+    return out
+
+
+def _physical_peer_functions(system):
     import casadi as ca
+
+    from dptco_sym.closed_loop import ClosedLoop
 
     cl = ClosedLoop(system)
     x = ca.SX.sym("x", cl.layout.n_physical)
     t = ca.SX.sym("t")
     f = ca.Function("f", [t, x], [cl.physical(t, x)])
     jac = ca.Function("j", [t, x], [ca.jacobian(cl.physical(t, x), x)])
-    counts = {"f": 0, "j": 0}
+    return cl, f, jac
+
+
+def _physical_ybar_error(cl, x: np.ndarray) -> np.ndarray:
+    sl = cl.layout.physical_slices()
+    N, n = cl.layout.N, cl.layout.n
+    return x[sl["q"]].reshape(N, n) - cl.offsets - cl.z_star[None, :]
+
+
+def rk4_mapaccum_run(system, h: float, stops: list[float]) -> dict:
+    """The paper's RK4 with step h as one compiled CasADi mapaccum over the step (chunks of 1000 steps);
+    only the integration calls are timed. Returns the wall time and the state at each stop."""
+    import casadi as ca
+
+    from dptco_sym.jit import compiled
+
+    cl, f, _ = _physical_peer_functions(system)
+    x = ca.SX.sym("x", cl.layout.n_physical)
+    t, hh = ca.SX.sym("t"), ca.SX.sym("h")
+    k1 = f(t, x)
+    k2 = f(t + hh / 2, x + hh / 2 * k1)
+    k3 = f(t + hh / 2, x + hh / 2 * k2)
+    k4 = f(t + hh, x + hh * k3)
+    step = ca.Function("rk4_wp_step", [ca.vertcat(x, t), hh],
+                       [ca.vertcat(x + hh / 6 * (k1 + 2 * k2 + 2 * k3 + k4), t + hh)])
+    chunk = 1000
+    many = compiled(step.mapaccum("rk4_wp_chunk", chunk), with_jacobian=False)
+    one = compiled(step, with_jacobian=False)
+    xt = np.concatenate([cl.initial_physical(), [system.schedule.t0]])
+    states, wall, cpu, t_cur, nsteps = {}, 0.0, 0.0, system.schedule.t0, 0
+    for stop in stops:
+        n = int(round((stop - t_cur) / h))
+        hs = (stop - t_cur) / n
+        t0, c0 = time.perf_counter(), time.process_time()
+        done = 0
+        while done < n:
+            if n - done >= chunk:
+                xt = np.asarray(many(xt, hs))[:, -1]
+                done += chunk
+            else:
+                xt = np.asarray(one(xt, hs)).ravel()
+                done += 1
+        wall += time.perf_counter() - t0
+        cpu += time.process_time() - c0
+        nsteps += n
+        t_cur = stop
+        states[stop] = xt[:-1].copy()
+    return {"wall_s": wall, "cpu_s": cpu, "nsteps": nsteps, "states": states, "cl": cl}
+
+
+def scipy_run(system, method: str, rtol: float, atol: float, stops: list[float]) -> dict:
+    """SciPy solve_ivp (Radau or LSODA) on the physical loop with the CasADi Jacobian; stopped after
+    WP_TIME_LIMIT seconds."""
+    from scipy.integrate import solve_ivp
+
+    cl, f, jac = _physical_peer_functions(system)
+    deadline = time.process_time() + WP_TIME_LIMIT
+    counts = {"f": 0, "j": 0, "t": system.schedule.t0}
+
+    class TimeLimit(Exception):
+        pass
 
     def fun(tt, xx):
         counts["f"] += 1
+        counts["t"] = max(counts["t"], tt)
+        if counts["f"] % 200 == 0 and time.process_time() > deadline:
+            raise TimeLimit
         return np.asarray(f(tt, xx)).ravel()
 
     def jfun(tt, xx):
         counts["j"] += 1
         return np.asarray(jac(tt, xx))
 
-    t0 = time.perf_counter()
-    sol = solve_ivp(fun, (0.0, t_cmp), cl.initial_physical(), method="Radau", jac=jfun, rtol=1e-10, atol=1e-12,
-                    t_eval=[t_cmp])
-    wall = time.perf_counter() - t0
-    sl = cl.layout.physical_slices()
-    xe = sol.y[:, -1]
-    e = max(np.max(np.abs(xe[sl[k]].reshape(6, 2) - getattr(ref, n)[k_ref]))
-            for k, n in (("q", "y"), ("varpi", "varpi"), ("v", "v")))
-    rows.append({"label": "scipy solve_ivp Radau (CasADi Jacobian), to 0.95 T", "method": "scipy-radau", "jit": False,
-                 "wall_s": wall, "reached_T_minus": float(T - sol.t[-1]), "nsteps": int(len(sol.t) and sol.nfev),
-                 "nfevals": counts["f"], "njevals": counts["j"], "error_at_095T": float(e),
-                 "failure": None if sol.success else sol.message, "error_at_T": None})
-    rows[-1]["nsteps"] = None  # solve_ivp does not report steps; nfev/njev are exact counts
-    print(f"  scipy Radau: {wall:.2f} s, {counts['f']} f, {counts['j']} J, error {e:.3g}", flush=True)
-    by = {r["label"]: r for r in rows}
-    ratios = {
-        "scaled(T-1e-9) vs physical(T-1e-3)": by["physical, to T - 1e-3, compiled"]["wall_s"]
-        / by["scaled, to T - 1e-9, compiled (cached)"]["wall_s"],
-        "scaled(T-1e-9) vs rk4(0.995T)": by["rk4 h = 1e-5, to 0.995 T, compiled"]["wall_s"]
-        / by["scaled, to T - 1e-9, compiled (cached)"]["wall_s"],
-    }
-    return {"rows": rows, "ratios": ratios, "reference": "scaled, rtol 1e-12, atol 1e-14",
-            "tolerances": "rtol 1e-10, atol 1e-12 for every CVODES run"}
+    t0, c0 = time.perf_counter(), time.process_time()
+    failure, states = None, {}
+    try:
+        sol = solve_ivp(fun, (system.schedule.t0, stops[-1]), cl.initial_physical(), method=method, jac=jfun,
+                        rtol=rtol, atol=atol, t_eval=stops)
+        for t, k in zip(sol.t, range(sol.y.shape[1])):
+            states[float(t)] = sol.y[:, k]
+        if not sol.success:
+            failure = str(sol.message)
+    except TimeLimit:
+        failure = (f"stopped after {WP_TIME_LIMIT:.0f} s CPU at T - "
+                   f"{system.schedule.T + system.schedule.t0 - counts['t']:.2g}")
+    return {"wall_s": time.perf_counter() - t0, "cpu_s": time.process_time() - c0, "states": states, "cl": cl,
+            "failure": failure,
+            "nfevals": counts["f"], "njevals": counts["j"]}
+
+
+def bench_workprecision(quick: bool) -> dict:
+    """Wall time against the relative error of ybar - z* at checkpoints approaching T, in one process."""
+    from dptco_sym.errors import ComputationError
+    from dptco_sym.scenario import load_scenario
+    from dptco_sym.simulate import SimulationSettings, simulate
+    from dptco_sym.system import build_system
+
+    sc = load_scenario(PAPER)
+    system = build_system(sc)
+    T = system.schedule.T
+    cps = _checkpoints(T)
+    tight = dict(t_end=T, rtol=1e-12, atol=1e-14, max_num_steps=2_000_000)
+    ref = simulate(system, SimulationSettings(multistep="bdf", **tight), t_eval=cps)
+    ref_err = {t: ref.ybar_error[ref.at(t)] for t in cps}
+    check = simulate(system, SimulationSettings(multistep="adams", **tight), t_eval=cps)
+    cross = {repr(t): _rel(check.ybar_error[check.at(t)], ref_err[t]) for t in cps}
+    print(f"  reference cross-check (Adams vs BDF at rtol 1e-12): {cross}", flush=True)
+    rows = []
+    load_start = os.getloadavg()
+
+    def add(method, setting, wall, errors, extra=None):
+        row = {"method": method, "setting": setting, "wall_s": wall, "errors": errors, **(extra or {})}
+        rows.append(row)
+        print(f"  {method} {setting}: {wall:.3f} s wall, {row.get('cpu_s', float('nan')):.3f} s CPU, " + ", ".join(f"{k}: {v:.2e}" for k, v in errors.items())
+              + (f" ({row.get('failure')})" if row.get("failure") else ""), flush=True)
+
+    def project(label, settings):
+        t0, c0 = time.perf_counter(), time.process_time()
+        try:
+            res, failure = simulate(system, settings, t_eval=cps), None
+        except ComputationError as exc:
+            res, failure = exc.partial, exc.reason
+        wall, cpu = time.perf_counter() - t0, time.process_time() - c0
+        add(label, f"rtol {settings.rtol:g}", wall, _res_errors(res, ref_err),
+            {"cpu_s": cpu, "nsteps": int(res.stats.get("nsteps", 0)), "njevals": int(res.stats.get("njevals", 0)),
+             "adams_segments": res.stats.get("adams_segments"), "failure": failure, "rtol": settings.rtol,
+             "t_end": settings.t_end})
+
+    # the default run exactly as `dptco simulate examples/paper.toml` makes it (to t_end = 5 s)
+    project("project default", SimulationSettings.from_scenario(sc))
+    project("project default", SimulationSettings.from_scenario(sc))   # second call: warm
+    project("project default, compiled (--jit)", SimulationSettings.from_scenario(sc, jit=True))   # compiles
+    project("project default, compiled (--jit)", SimulationSettings.from_scenario(sc, jit=True))   # cached
+    rtols = [1e-8, 1e-10] if quick else [1e-7, 1e-8, 1e-9, 1e-10, 1e-11]
+    for rtol in rtols:
+        project("scaled, Adams/BDF switch (auto)", SimulationSettings(t_end=T, rtol=rtol, atol=rtol * 1e-2))
+    for rtol in rtols:
+        project("scaled, BDF only (previous default)", SimulationSettings(t_end=T, rtol=rtol, atol=rtol * 1e-2,
+                                                                          multistep="bdf"))
+    # RK4 as one compiled mapaccum, integration only, to 0.995 T = T - 1e-2
+    for h in ([1e-5] if quick else [2e-5, 1e-5, 5e-6]):
+        r = rk4_mapaccum_run(system, h, cps[:2])
+        errs = {repr(t): _rel(_physical_ybar_error(r["cl"], x), ref_err[t]) for t, x in r["states"].items()
+                if np.all(np.isfinite(x))}
+        add("RK4 (compiled mapaccum, integration only)", f"h {h:g}", r["wall_s"], errs,
+            {"cpu_s": r["cpu_s"], "nsteps": r["nsteps"], "h": h})
+    # SciPy with the CasADi Jacobian
+    for method, tols in (("Radau", [1e-6, 1e-8]), ("LSODA", [1e-6, 1e-8])):
+        for rtol in (tols[:1] if quick else tols):
+            r = scipy_run(system, method, rtol, rtol * 1e-2, cps[:3])
+            errs = {repr(t): _rel(_physical_ybar_error(r["cl"], x), ref_err[t]) for t, x in r["states"].items()}
+            add(f"SciPy solve_ivp {method} (CasADi Jacobian)", f"rtol {rtol:g}", r["wall_s"], errs,
+                {"cpu_s": r["cpu_s"], "failure": r["failure"], "nfevals": r["nfevals"], "njevals": r["njevals"],
+                 "rtol": rtol})
+    # plain CVODES in physical time, compiled, to T - 1e-3
+    phys_rtols = [1e-6, 1e-8] if quick else [1e-6, 1e-7, 1e-8, 1e-9, 1e-10]
+    simulate(system, SimulationSettings(method="physical", jit=True, t_end=T, physical_stop=0.5))  # compile once
+    for rtol in phys_rtols:
+        settings = SimulationSettings(method="physical", jit=True, t_end=T, physical_stop=1e-3, rtol=rtol,
+                                      atol=rtol * 1e-2, max_num_steps=PHYSICAL_MAX_STEPS)
+        t0, c0 = time.perf_counter(), time.process_time()
+        try:
+            res, failure = simulate(system, settings, t_eval=cps[:2]), None
+        except ComputationError as exc:
+            res, failure = exc.partial, exc.reason
+        add("plain CVODES (physical t, BDF, compiled)", f"rtol {rtol:g}", time.perf_counter() - t0,
+            _res_errors(res, ref_err), {"cpu_s": time.process_time() - c0, "nsteps": int(res.stats.get("nsteps", 0)),
+                                         "failure": failure, "rtol": rtol,
+                                         "reached_T_minus": float(T - res.t[res.pre_T][-1])})
+    return {"rows": rows, "checkpoints": [repr(t) for t in cps], "reference": "scaled, BDF, rtol 1e-12, atol 1e-14",
+            "cross_check": {"method": "scaled, Adams, rtol 1e-12, atol 1e-14", "relative_difference": cross},
+            "load_average": {"start": load_start, "end": os.getloadavg()}}
 
 
 # ------------------------------------------------------------------ scaling
@@ -183,33 +297,36 @@ def scaling_case(N: int, jit: bool, linear_solver: str, newton_scheme: str = "au
     from dptco_sym.errors import ComputationError
     from dptco_sym.linear import late_phase_rate
     from dptco_sym.scenario import parse_scenario
-    from dptco_sym.simulate import (SimulationSettings, _cvodes, agent_block_jacobian, newton_scheme_for,
+    from dptco_sym.simulate import (SimulationSettings, newton_scheme_for, scaled_integrator,
                                     scaled_segment_rhs, simulate)
     from dptco_sym.system import build_system
 
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     system = build_system(parse_scenario(random_regular_doc(N), f"<rr4-{N}>"))
     cl = ClosedLoop(system)
     settings = SimulationSettings(t_end=system.schedule.T + 0.5, jit=jit, linear_solver=linear_solver,
                                   newton_scheme=newton_scheme, closest=closest)
-    X, dS, rhs = scaled_segment_rhs(cl)   # the expression simulate() integrates
-    scheme = newton_scheme_for(settings, X.numel(), True)
+    scheme = newton_scheme_for(settings, cl.layout.n_scaled, True)
     if scheme.startswith("block") or jit:   # compile now, so that build and integration stay apart
-        _cvodes("scaled_cvodes", rhs, X, dS, settings, np.array([1.0]), owner=cl.layout.scaled_owner())
+        scaled_integrator(cl, settings, np.array([1.0]))
     build = time.perf_counter() - t0
-    J = ca.jacobian(rhs, X)   # diagnostics, outside the build time
-    block_nnz = agent_block_jacobian(rhs, X, cl.layout.scaled_owner()).nnz()
-    rate = late_phase_rate(cl)
-    t0 = time.perf_counter()
+    child = resource.getrusage(resource.RUSAGE_CHILDREN)
+    build_cpu = time.process_time() - c0 + child.ru_utime + child.ru_stime   # with gcc's
+    X, _, rhs = scaled_segment_rhs(cl)   # diagnostics, outside the build time
+    J = ca.jacobian(rhs, X)
+    block_nnz = cl.scaled_block_pattern()[0].nnz()
+    # the late-phase rate needs a dense eigen-decomposition of the whole Jacobian: skipped at N = 1000
+    rate = late_phase_rate(cl) if cl.layout.n_scaled <= RATE_MAX_STATES else None
+    t0, c0 = time.perf_counter(), time.process_time()
     try:
         res = simulate(system, settings)
         failure = None
     except ComputationError as exc:
         res, failure = exc.partial, exc.reason
-    wall = time.perf_counter() - t0
+    wall, cpu = time.perf_counter() - t0, time.process_time() - c0
     s = res.summary()
     return {"N": N, "states": cl.layout.n_scaled, "jac_nnz": int(J.nnz()), "block_nnz": int(block_nnz),
-            "build_s": build, "integrate_s": wall, "nsteps": s["nsteps"], "closest_to_T": s["closest_to_T"],
+            "build_s": build, "build_cpu_s": build_cpu, "integrate_s": wall, "integrate_cpu_s": cpu, "nsteps": s["nsteps"], "closest_to_T": s["closest_to_T"],
             "target_closest": closest, "error_at_T": s["error_at_T"], "late_phase_rate": rate,
             "scaled_error_max": s.get("scaled_error_max"), "failure": failure, "jit": jit,
             "linear_solver": linear_solver, "newton_scheme": newton_scheme, "scheme_used": scheme,
@@ -225,7 +342,8 @@ def _subprocess_case(N: int, jit: bool, ls: str, scheme: str = "auto", closest: 
     return json.loads(out.stdout.strip().splitlines()[-1])
 
 
-SCALING_NS = [6, 26, 52, 100, 200]
+SCALING_NS = [26, 52, 100, 200, 1000]
+RATE_MAX_STATES = 2500   #: above this the dense eigenvalues of the late-phase Jacobian cost minutes
 SCALING_SHORT = 1e-3   #: the horizon every N completes with the paper's gains: T - 1e-3
 
 
@@ -234,8 +352,9 @@ def _fit(rows: list[dict], lo: int = 26) -> dict | None:
     if len(ok) < 2:
         return None
     x = np.log([r["N"] for r in ok])
-    return {"exponent_integration": float(np.polyfit(x, np.log([r["integrate_s"] for r in ok]), 1)[0]),
-            "exponent_per_step": float(np.polyfit(x, np.log([r["integrate_s"] / r["nsteps"] for r in ok]), 1)[0]),
+    key = "integrate_cpu_s" if all(r.get("integrate_cpu_s") for r in ok) else "integrate_s"
+    return {"exponent_integration": float(np.polyfit(x, np.log([r[key] for r in ok]), 1)[0]), "time": key,
+            "exponent_per_step": float(np.polyfit(x, np.log([r[key] / r["nsteps"] for r in ok]), 1)[0]),
             "exponent_steps": float(np.polyfit(x, np.log([r["nsteps"] for r in ok]), 1)[0]),
             "range": [ok[0]["N"], ok[-1]["N"]]}
 
@@ -243,7 +362,7 @@ def _fit(rows: list[dict], lo: int = 26) -> dict | None:
 def bench_scaling(quick: bool) -> dict:
     Ns = [6, 26] if quick else SCALING_NS
     out = {}
-    for key, closest in (("full", 1e-9), ("short", SCALING_SHORT)):
+    for key, closest in (("full", 1e-9),):
         rows = []
         for N in Ns:
             r = _subprocess_case(N, False, "qr", "auto", closest)
@@ -312,10 +431,16 @@ def bench_cycles(quick: bool) -> dict:
 
 
 # ------------------------------------------------------------------ batch
+BATCH_RUNS = 20
+
+
 def bench_batch(quick: bool) -> dict:
+    """The same runs serially, through a 2-process pool and on a dask.distributed LocalCluster with
+    2 single-threaded worker processes (through ``client.get_executor()``, which run_batch accepts as
+    any concurrent.futures executor)."""
     from dptco_sym.batch import make_runs, run_batch
 
-    n = 10 if quick else 100
+    n = 6 if quick else BATCH_RUNS
     runs = make_runs(paper_doc(), n, vary="initial", seed=0, spread=0.5)
     out = {}
     for workers in (1, 2):
@@ -323,9 +448,207 @@ def bench_batch(quick: bool) -> dict:
         out[f"workers_{workers}"] = {"wall_s": res.wall_s, "ok": res.n_ok, "failed": res.n_failed,
                                      "processes": len({d.get("pid") for d in res.results})}
         print(f"  {n} runs, {workers} worker(s): {res.wall_s:.1f} s, {res.n_ok} ok", flush=True)
+    try:
+        from dask.distributed import Client, LocalCluster
+    except ImportError as exc:
+        out["dask"] = {"skipped": str(exc)}
+    else:
+        t0 = time.perf_counter()
+        with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cluster, \
+                Client(cluster) as client:
+            startup = time.perf_counter() - t0
+            res = run_batch(runs, executor=client.get_executor(), out=None, progress=False)
+        out["dask"] = {"wall_s": res.wall_s, "ok": res.n_ok, "failed": res.n_failed, "startup_s": startup,
+                       "speedup": out["workers_1"]["wall_s"] / res.wall_s, "workers": 2}
+        print(f"  {n} runs, dask LocalCluster (2 workers): {res.wall_s:.1f} s (+ {startup:.1f} s start-up), "
+              f"{res.n_ok} ok", flush=True)
     out["speedup"] = out["workers_1"]["wall_s"] / out["workers_2"]["wall_s"]
     out["runs"] = n
+    out["load_average"] = os.getloadavg()
     return out
+
+
+def bench_diffrax(quick: bool) -> dict:
+    """The diffrax peer (optional 'bench' extra) against the same reference, in its own process
+    (JAX's compilation takes minutes); its rows join the work-precision table and figure."""
+    from dptco_sym.scenario import load_scenario
+    from dptco_sym.simulate import SimulationSettings, simulate
+    from dptco_sym.system import build_system
+
+    try:
+        from diffrax_peer import diffrax_runs
+    except ImportError as exc:
+        return {"skipped": str(exc), "rows": []}
+    system = build_system(load_scenario(PAPER))
+    T = system.schedule.T
+    cps = _checkpoints(T)
+    ref = simulate(system, SimulationSettings(multistep="bdf", t_end=T, rtol=1e-12, atol=1e-14,
+                                              max_num_steps=2_000_000), t_eval=cps)
+    ref_err = {t: ref.ybar_error[ref.at(t)] for t in cps}
+    rows = []
+    for rtol in ([1e-6] if quick else [1e-6, 1e-8]):
+        r = diffrax_runs(system, rtol, rtol * 1e-2, cps[:3])
+        errs = {repr(t): _rel(_physical_ybar_error(r["cl"], x), ref_err[t]) for t, x in r["states"].items()
+                if np.all(np.isfinite(x))}
+        rows.append({"method": "diffrax Kvaerno5 + PID (JAX float64, compiled)", "setting": f"rtol {rtol:g}",
+                     "wall_s": r["wall_s"], "cpu_s": r["cpu_s"], "errors": errs, "failure": r.get("failure"),
+                     "nsteps": r.get("nsteps"), "compile_s": r.get("compile_s"), "rtol": rtol})
+        print(f"  diffrax rtol {rtol:g}: {rows[-1]}", flush=True)
+    return {"rows": rows}
+
+
+# ------------------------------------------------------------------ work-precision report
+DEFAULT = "project default"
+
+
+def _wp_default(r: dict) -> dict:
+    rows = [row for row in r["rows"] if row["method"] == DEFAULT]
+    return rows[-1]   # the warm call
+
+
+def _wp_groups(r: dict) -> dict[str, list[dict]]:
+    groups: dict[str, list[dict]] = {}
+    for row in r["rows"]:
+        if not row["method"].startswith(DEFAULT):
+            groups.setdefault(row["method"], []).append(row)
+    return groups
+
+
+def _cp_label(cp: str, T: float = 2.0) -> str:
+    return "0.95 T" if float(cp) < 1.95 else f"T - {T - float(cp):.0e}"
+
+
+def _cpu(row: dict) -> float:
+    return row.get("cpu_s") or row["wall_s"]
+
+
+def wp_matched(r: dict) -> list[dict]:
+    """For each peer and checkpoint: the cheapest setting at least as accurate as the default there."""
+    d = _wp_default(r)
+    out = []
+    for method, rows in _wp_groups(r).items():
+        if method.startswith("scaled"):
+            continue
+        for cp in r["checkpoints"]:
+            if cp not in d["errors"]:
+                continue
+            reach = [row for row in rows if cp in row["errors"]]   # errors only where the run got to
+            if not reach:
+                continue
+            good = [row for row in reach if row["errors"][cp] <= d["errors"][cp]]
+            best = min(reach, key=lambda row: row["errors"][cp])
+            entry = {"method": method, "checkpoint": cp, "default_error": d["errors"][cp], "default_wall": _cpu(d),
+                     "best_error": best["errors"][cp], "best_setting": best["setting"], "best_wall": _cpu(best)}
+            if good:
+                g = min(good, key=lambda row: _cpu(row))
+                entry.update(matched_setting=g["setting"], matched_wall=_cpu(g), matched_error=g["errors"][cp],
+                             ratio=_cpu(g) / _cpu(d))
+            out.append(entry)
+    return out
+
+
+def wp_figure(r: dict, path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    cps = r["checkpoints"][:3]   # 0.95 T, T - 1e-2, T - 1e-3
+    fig, axes = plt.subplots(1, len(cps), figsize=(5.5 * len(cps), 4.8), squeeze=False)
+    T = 2.0
+    for ax, cp in zip(axes[0], cps):
+        for k, (method, rows) in enumerate(_wp_groups(r).items()):
+            pts = sorted([(row["errors"][cp], _cpu(row)) for row in rows if cp in row["errors"]])
+            if pts:
+                ax.loglog(*zip(*pts), "o-", color=f"C{k}", label=method)
+        d = _wp_default(r)
+        if cp in d["errors"]:
+            ax.loglog([d["errors"][cp]], [_cpu(d)], "k*", ms=14, label="project default (dptco simulate)")
+        where = "0.95 T" if float(cp) < 1.95 else f"T - {T - float(cp):.0e}"
+        ax.set_xlabel(f"relative error of ybar - z* at {where}")
+        ax.set_ylabel("CPU time [s]")
+        ax.grid(True, which="both", alpha=0.3)
+    axes[0][0].legend(fontsize=7)
+    fig.suptitle("Work-precision, paper scenario (one process; lower left is better)")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def wp_markdown(r: dict) -> list[str]:
+    cps = r["checkpoints"]
+    T = 2.0
+    head = " | ".join(f"T - {T - float(c):.0e}" if float(c) > 1.95 else "0.95 T" for c in cps)
+    L = ["## Work-precision on the paper scenario", "",
+         "Every run in one process (`python benchmarks/run_benchmarks.py --only workprecision`). Error: the "
+         "relative error of ybar - z* (all agents, 2-norm) at the checkpoints, against a reference "
+         f"({r['reference']}) cross-checked by a second method ({r['cross_check']['method']}): they differ by "
+         + ", ".join(f"{v:.1e}" for v in r["cross_check"]["relative_difference"].values())
+         + " at the four checkpoints, which is the floor below which the errors are not resolved. Each "
+         "method runs at several tolerances or step sizes; atol = 1e-2 rtol throughout. The physical-time "
+         "peers stop where they are able to: plain CVODES at T - 1e-3, RK4 at 0.995 T = T - 1e-2 (it becomes "
+         "unstable near T - 4.6e-3), SciPy and diffrax at T - 1e-3 or where they stop. RK4 is one compiled "
+         "CasADi `mapaccum` over the step and only its integration calls are timed; diffrax is timed on its "
+         "second (compiled) solve, its JAX compilation is given apart. The project rows include everything "
+         "simulate() does (building the loop, the integration, the free motion after T for the default).", "",
+         "![work-precision](work_precision.png)", "",
+         f"| method | setting | CPU [s] | wall [s] | steps | {head} | outcome |",
+         "|---|---|---|---|---|" + "---|" * len(cps) + "---|"]
+    for row in r["rows"]:
+        errs = " | ".join(f"{row['errors'][c]:.1e}" if c in row["errors"] else "-" for c in cps)
+        steps = row.get("nsteps")
+        extra = f" (JAX compile {row['compile_s']:.0f} s)" if row.get("compile_s") else ""
+        outcome = "ok" if not row.get("failure") else str(row["failure"]).split(":")[0][:60]
+        L.append(f"| {row['method']} | {row['setting']}{extra} | {_cpu(row):.3g} | {row['wall_s']:.3g} | "
+                 f"{'-' if steps is None else steps} | {errs} | {outcome} |")
+    d = _wp_default(r)
+    groups = _wp_groups(r)
+    cp3 = next((c for c in cps if abs(float(c) - (T - 1e-3)) < 1e-12), None)
+    phys = [row for row in groups.get("plain CVODES (physical t, BDF, compiled)", []) if cp3 in row["errors"]]
+    rk4 = [row for row in groups.get("RK4 (compiled mapaccum, integration only)", []) if row.get("h") == 1e-5]
+    L += ["", "### The default against the two targets", ""]
+    if phys and cp3 in d["errors"]:
+        best = min(phys, key=lambda row: row["errors"][cp3])
+        verdict = "more accurate" if d["errors"][cp3] < best["errors"][cp3] else "NOT more accurate"
+        L.append(f"- At T - 1e-3 the default's error is {d['errors'][cp3]:.1e}; the most accurate plain-CVODES "
+                 f"setting there ({best['setting']}) has {best['errors'][cp3]:.1e}: the default is **{verdict}** "
+                 "than every plain-CVODES setting.")
+    if rk4:
+        k = rk4[0]
+        ratio = _cpu(k) / _cpu(d)
+        acc = all(d["errors"].get(c, np.inf) <= e for c, e in k["errors"].items())
+        L.append(f"- RK4 at h = 1e-5 to 0.995 T takes {_cpu(k):.3g} s CPU (integration only) against the "
+                 f"default's {_cpu(d):.3g} s (the whole run to t_end): **{ratio:.1f}x**, "
+                 + ("at equal or better accuracy at both checkpoints."
+                    if acc else "and the default is less accurate at "
+                    + ", ".join(f"{_cp_label(c)} ({d['errors'].get(c, float('nan')):.1e} against {e:.1e})"
+                                for c, e in k["errors"].items() if d["errors"].get(c, np.inf) > e)
+                    + ", more accurate at the others.")
+                 + (" The 10x target is not met." if ratio < 10 else " The 10x target is met."))
+    L += ["", "### Ratios at matched accuracy", "",
+          "For each peer and checkpoint: the cheapest setting of the peer whose error there is at most the "
+          "default's, and its CPU time over the default's (the default: `dptco simulate examples/paper.toml`, "
+          "to T - 1e-9 and on to t_end = 5 s). Where no setting of a peer is as accurate, the table says so and "
+          "gives the peer's most accurate setting.", "",
+          "| peer | checkpoint | default error | peer setting at matched accuracy | peer CPU [s] | default CPU [s] "
+          "| ratio |", "|---|---|---|---|---|---|---|"]
+    for m in wp_matched(r):
+        cp = f"T - {T - float(m['checkpoint']):.0e}" if float(m["checkpoint"]) > 1.95 else "0.95 T"
+        if "ratio" in m:
+            L.append(f"| {m['method']} | {cp} | {m['default_error']:.1e} | {m['matched_setting']} "
+                     f"(error {m['matched_error']:.1e}) | {m['matched_wall']:.3g} | {m['default_wall']:.3g} | "
+                     f"**{m['ratio']:.1f}x** |")
+        else:
+            L.append(f"| {m['method']} | {cp} | {m['default_error']:.1e} | none; most accurate: {m['best_setting']} "
+                     f"(error {m['best_error']:.1e}, {m['best_wall']:.3g} s CPU) | - | {m['default_wall']:.3g} | "
+                     "not matched |")
+    la = r.get("load_average")
+    if la:
+        L += ["", f"Times: the machine (2 cores) was shared with other jobs (load average {la['start'][0]:.1f} at the "
+              f"start of the run and {la['end'][0]:.1f} at its end), which inflates wall times several-fold and "
+              "unevenly; the figure and the ratios therefore use the process's CPU time (every method here runs "
+              "single-threaded), with the wall time beside it in the table.", ""]
+    return L
 
 
 # ------------------------------------------------------------------ report
@@ -335,40 +658,34 @@ def write_markdown(results: dict) -> None:
          f"Machine: {m['cpu']}, {m['cores']} cores, {m['memory']}; Python {m['python']}, CasADi {m['casadi']}, "
          f"NumPy {m['numpy']}. Date: {m['date']}. Generated by `python benchmarks/run_benchmarks.py` "
          "(raw numbers in `benchmarks/results.json`).", ""]
-    if "methods" in results:
-        r = results["methods"]
-        L += ["## Methods on the paper scenario", "",
-              f"Tolerances: {r['tolerances']}. Error: max abs difference of y, varpi, v at t = 0.95 T = 1.9 s "
-              f"against the reference ({r['reference']}). The scaled runs' atol acts relative to the largest scaled "
-              "error (`atol_norm`, docs/numerics.md).", "",
-              "| run | wall [s] | reached T - t | steps | RHS evals | Jacobian evals | error at 0.95 T | outcome |",
-              "|---|---|---|---|---|---|---|---|"]
-        for row in r["rows"]:
-            err = "-" if row["error_at_095T"] is None else f"{row['error_at_095T']:.1e}"
-            steps = "-" if row["nsteps"] is None else f"{row['nsteps']}"
-            outcome = "ok" if not row["failure"] else row["failure"].split(":")[0]
-            L.append(f"| {row['label']} | {row['wall_s']:.2f} | {row['reached_T_minus']:.2g} | {steps} | "
-                     f"{row['nfevals']} | {row['njevals']} | {err} | {outcome} |")
-        L += ["", "Ratios measured in that run:", ""]
-        for k, v in r["ratios"].items():
-            L.append(f"- {k}: **{v:.1f}x**")
-        L.append("")
+    if "workprecision" in results:
+        wp = dict(results["workprecision"])
+        wp["rows"] = wp["rows"] + results.get("diffrax", {}).get("rows", [])
+        L += wp_markdown(wp)
+        if results.get("diffrax", {}).get("skipped"):
+            L += [f"diffrax: not run ({results['diffrax']['skipped']}).", ""]
+        wp_figure(wp, ROOT / "docs" / "work_precision.png")
     if "scaling" in results:
         r = results["scaling"]
         L += ["## Scaling over N (random 4-regular graphs, scaled method, newton_scheme auto)", "",
               "Seeded random 4-regular graphs, the paper's gains and objective without formation, initial positions "
-              "uniform in [-3, 3]^2 (seeded), theta_hat(t0) = [2, 2, 2]. newton_scheme auto: direct sparse QR "
-              "below 200 states (N = 6), `block-direct` from there: modified Newton with the per-agent block-diagonal "
-              "matrix (compiled; its compile time is in the build column). "
-              "Late-phase rate: largest real part of the linearised mu-clock loop (`dptco_sym.linear`); "
-              "positive means the scaled errors grow like exp(rate s).", ""]
-        for key, title in (("full", "to T - 1e-9 (the issue's horizon)"), ("short", "to T - 1e-3")):
+              "uniform in [-3, 3]^2 (seeded), theta_hat(t0) = [2, 2, 2], to T - 1e-9. Every N runs in its own "
+              "process with an empty compilation cache (`DPTCO_JIT_CACHE`), so the build column is a cold build: "
+              "the system, the mapped per-agent closed loop, and gcc compiling its block Newton library. From 200 "
+              "states (all N here) newton_scheme auto is `block-direct`: modified Newton with the per-agent "
+              "block-diagonal matrix, on the vector field formulated once per agent and applied with CasADi `map` "
+              "(docs/numerics.md), so the generated C does not grow with N. Late-phase rate: largest real part of "
+              "the linearised mu-clock loop (`dptco_sym.linear`; skipped above 2500 states, where its dense "
+              "eigenvalues cost minutes); positive means the scaled errors grow like exp(rate s). Peak RSS is the "
+              "whole case's process, including the diagnostics.", ""]
+        for key, title in (("full", "to T - 1e-9"),):
             if key not in r:
                 continue
             L += [f"### {title}", "",
-                  "| N | states | Jacobian nnz | block nnz | late-phase rate | build [s] | integration [s] | steps | "
-                  "per step [us] | peak RSS [MiB] | reached T - t | error there | outcome |",
-                  "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+                  "| N | states | Jacobian nnz | block nnz | late-phase rate | build wall [s] | build CPU [s] | "
+                  "integration wall [s] | integration CPU [s] | steps | CPU per step [us] | peak RSS [MiB] | "
+                  "reached T - t | error there | outcome |",
+                  "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
             for row in r[key]["rows"]:
                 if row.get("integrate_s") is None:
                     L.append(f"| {row['N']} | crashed: {row.get('failure')} |||||||||||| ")
@@ -376,33 +693,25 @@ def write_markdown(results: dict) -> None:
                 outcome = "ok" if not row["failure"] else row["failure"].split(":")[0]
                 err = "-" if row["error_at_T"] is None else f"{row['error_at_T']:.1e}"
                 L.append(f"| {row['N']} | {row['states']} | {row['jac_nnz']} | {row['block_nnz']} | "
-                         f"{row['late_phase_rate']:.3g} | {row['build_s']:.1f} | {row['integrate_s']:.1f} | "
-                         f"{row['nsteps']} | {1e6 * row['integrate_s'] / row['nsteps']:.0f} | "
+                         f"{'-' if row['late_phase_rate'] is None else format(row['late_phase_rate'], '.3g')} | "
+                         f"{row['build_s']:.1f} | {row.get('build_cpu_s', float('nan')):.1f} | "
+                         f"{row['integrate_s']:.1f} | {row.get('integrate_cpu_s', float('nan')):.1f} | "
+                         f"{row['nsteps']} | {1e6 * row.get('integrate_cpu_s', row['integrate_s']) / row['nsteps']:.0f} | "
                          f"{row['max_rss_MiB']:.0f} | {row['closest_to_T']:.2g} | {err} | {outcome} |")
             f = r[key].get("fit")
             if f:
-                L += ["", f"Fitted exponents between N = {f['range'][0]} and {f['range'][1]} (completed runs): "
+                L += ["", f"Fitted exponents between N = {f['range'][0]} and {f['range'][1]} (completed runs, "
+                      f"{'CPU' if f.get('time') == 'integrate_cpu_s' else 'wall'} time): "
                       f"integration time **N^{f['exponent_integration']:.2f}**, steps N^{f['exponent_steps']:.2f}, "
                       f"time per step N^{f['exponent_per_step']:.2f}.", ""]
             else:
                 L.append("")
-        full = r.get("full", {}).get("rows", [])
-        done = [row for row in full if row.get("integrate_s") and not row.get("failure")]
-        if done and max(row["N"] for row in done) >= 200:
-            big = max(done, key=lambda row: row["N"])
-            L += [f"N = {big['N']} completes the issue's horizon: T - {big['closest_to_T']:.2g} reached, error at T "
-                  f"{big['error_at_T']:.1e}, {big['integrate_s']:.0f} s of integration.", ""]
-        L += ["Reading: the late-phase rate is positive from N = 26 on: with the paper's gains the late phase is "
-              "stable only when every nonzero Laplacian eigenvalue lies in about (0.883, 7.12) (docs/numerics.md), "
-              "and these graphs have (lambda_2, lambda_N) = (1.22, 7.21), (0.74, 7.17), (0.64, 7.34) and (0.61, 7.36) "
-              "at N = 26, 52, 100 and 200. The scaled errors grow (max |e~_r| "
-              "2.4e8 at N = 200) while the physical error still reaches zero. Before the absolute tolerance was "
-              "made relative to the largest scaled error (`atol_norm`), that growth made the integrator follow a "
-              "noise-level adaptation oscillation and N = 100 ran out of steps near T - 6e-7. Build time is "
-              "dominated by gcc compiling the generated C (block Newton library) into an empty cache; the library is "
-              "cached by expression hash, so the T - 1e-3 runs reuse those of the T - 1e-9 runs.", ""]
+        if r.get("note"):
+            L += [r["note"], ""]
     if "solvers" in results:
         L += ["## Newton schemes and linear solvers (full horizon)", "",
+              "Measured before the block schemes moved to the mapped per-agent formulation (same equations and "
+              "Newton matrices, agent-by-agent generated code); the comparison between the schemes stands.", "",
               "| N | newton_scheme | linear_solver | integration [s] | steps | per step [us] | outcome |",
               "|---|---|---|---|---|---|---|"]
         for row in results["solvers"]["rows"]:
@@ -433,10 +742,23 @@ def write_markdown(results: dict) -> None:
     if "batch" in results:
         r = results["batch"]
         L += ["## Batched runs", "",
-              f"{r['runs']} runs of the paper scenario (initial positions perturbed by +-0.5, seeded) through a "
-              "ProcessPoolExecutor:", "",
-              f"- 1 worker: {r['workers_1']['wall_s']:.1f} s; 2 workers: {r['workers_2']['wall_s']:.1f} s "
-              f"(**speed-up {r['speedup']:.2f}**), {r['workers_2']['ok']} of {r['runs']} runs succeeded.", ""]
+              f"{r['runs']} runs of the paper scenario (initial positions perturbed by +-0.5, seeded), serially, "
+              "through a ProcessPoolExecutor and on a dask.distributed LocalCluster:", "",
+              f"- 1 worker: {r['workers_1']['wall_s']:.1f} s; 2 processes: {r['workers_2']['wall_s']:.1f} s "
+              f"(**speed-up {r['speedup']:.2f}**), {r['workers_2']['ok']} of {r['runs']} runs succeeded."]
+        dk = r.get("dask")
+        if dk and "wall_s" in dk:
+            L.append(f"- dask.distributed LocalCluster, 2 single-threaded worker processes (through "
+                     f"`client.get_executor()`): {dk['wall_s']:.1f} s (**speed-up {dk['speedup']:.2f}** against "
+                     f"serial), {dk['ok']} of {r['runs']} runs succeeded; cluster start-up {dk['startup_s']:.1f} s, "
+                     "not included.")
+        elif dk:
+            L.append(f"- dask: skipped ({dk['skipped']}).")
+        if r.get("load_average"):
+            L += ["", f"Wall times on a machine shared with other jobs (load average {r['load_average'][0]:.1f} on its 2 "
+                  "cores at the end): a speed-up above 2 on 2 cores shows how much the load moved between the "
+                  "serial and the parallel runs, so these speed-ups are indicative only."]
+        L.append("")
     (ROOT / "docs").mkdir(exist_ok=True)
     (ROOT / "docs" / "benchmarks.md").write_text("\n".join(L) + "\n")
 
@@ -444,7 +766,7 @@ def write_markdown(results: dict) -> None:
 def main() -> int:
     ap = argparse.ArgumentParser()
     ap.add_argument("--quick", action="store_true")
-    ap.add_argument("--only", nargs="*", choices=["methods", "scaling", "solvers", "cycles", "batch"])
+    ap.add_argument("--only", nargs="*", choices=["workprecision", "diffrax", "scaling", "solvers", "cycles", "batch"])
     ap.add_argument("--case", type=int)
     ap.add_argument("--jit", type=int, default=0)
     ap.add_argument("--ls", default="qr")
@@ -461,12 +783,14 @@ def main() -> int:
         return 0
     if args.ns:
         SCALING_NS[:] = args.ns
-    results = json.loads(RESULTS.read_text()) if RESULTS.exists() else {}
-    results["machine"] = machine()
-    sections = args.only or ["methods", "scaling", "solvers", "cycles", "batch"]
+    sections = args.only or ["workprecision", "diffrax", "scaling", "batch"]
     for name in sections:
         print(f"[{name}]", flush=True)
-        results[name] = globals()[f"bench_{name}"](args.quick)
+        out = globals()[f"bench_{name}"](args.quick)
+        # re-read before writing: sections may run in separate processes side by side
+        results = json.loads(RESULTS.read_text()) if RESULTS.exists() else {}
+        results["machine"] = machine()
+        results[name] = out
         RESULTS.write_text(json.dumps(results, indent=2, default=float) + "\n")
         write_markdown(results)
     return 0
