@@ -17,7 +17,6 @@ from __future__ import annotations
 import concurrent.futures
 import copy
 import os
-import sys
 import time
 from concurrent.futures import Executor, ProcessPoolExecutor
 from dataclasses import dataclass, field
@@ -27,6 +26,7 @@ import numpy as np
 
 from .errors import as_interrupt
 from .jsonio import append_line_durable, dumps
+from .solvers import progress_bar
 
 VARIATIONS = ("initial", "theta", "gains", "none")
 
@@ -197,11 +197,7 @@ def run_batch(runs: list[BatchRun], executor=None, workers: int | None = None,
         out = Path(out)
         out.mkdir(parents=True, exist_ok=True)
         sink = open(out / "results.jsonl", "a", encoding="utf-8")
-    bar = None
-    if progress:
-        from tqdm import tqdm
-
-        bar = tqdm(total=len(runs), desc="batch", unit="run", file=sys.stderr)
+    bar = progress_bar(len(runs), "batch", "run", enabled=progress, leave=True, delay=0.0)
     results = []
     interrupted, finished = None, False
     try:

@@ -19,7 +19,6 @@ import ast
 import hashlib
 import json
 import os
-import sys
 import tempfile
 from collections.abc import Mapping
 from dataclasses import dataclass
@@ -191,6 +190,6 @@ def resolve_cache(cache) -> DerivationCache | None:
 
 def progress(total: int, desc: str):
     """A tqdm bar on stderr, shown only after 2 s and only on a terminal."""
-    from tqdm import tqdm
+    from .solvers import progress_bar
 
-    return tqdm(total=total, desc=desc, unit="step", delay=2.0, file=sys.stderr, leave=False, disable=None)
+    return progress_bar(total, desc, "step", terminal_only=True)

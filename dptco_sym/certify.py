@@ -26,10 +26,11 @@ import numpy as np
 from .closed_loop import ClosedLoop
 from .design import DesignSettings, design_gains
 from .errors import ComputationError
-from .jsonio import dumps, write_json_atomic, write_text_atomic
+from .jsonio import write_json_atomic, write_text_atomic
 from .linear import late_phase
 from .lyapunov import (LyapunovConstants, LyapunovFunctions, U_matrix, falsify, reachable_basis,
                        symbolic_lyapunov)
+from .solvers import progress_bar
 from .simulate import SimulationResult, SimulationSettings, simulate
 from .system import Gains, NetworkedSystem
 from .verify import Verification, problem_constants, verdict_lines, verify_gains
@@ -413,13 +414,7 @@ def _design_and_frontier(system: NetworkedSystem, pc, with_frontier: bool, front
             design = {"error": exc.reason}
     if not with_frontier:
         return design, Frontier(None, "not computed")
-    bar = None
-    if progress:
-        import sys
-
-        from tqdm import tqdm
-
-        bar = tqdm(total=10, desc="frontier bisection", unit="run", delay=2.0, file=sys.stderr, leave=False)
+    bar = progress_bar(10, "frontier bisection", "run", enabled=progress)
     fr = frontier(system, which=tuple(frontier_gains), progress=bar.update if bar else None)
     if bar:
         bar.close()

@@ -7,7 +7,6 @@ Exit codes: 0 success, 1 failed computation (readable reason; partial results ke
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import sys
 from pathlib import Path
@@ -231,7 +230,7 @@ def cmd_certify(args) -> int:
     if not which or set(which) - set(GAIN_NAMES):
         raise ScenarioError("<command line>", "--frontier-gains", f"a comma-separated subset of {', '.join(GAIN_NAMES)}",
                             args.frontier_gains)
-    from .errors import Interrupted, as_interrupt
+    from .errors import as_interrupt
 
     system = _load(args.scenario)
     try:

@@ -30,8 +30,9 @@ import casadi as ca
 import numpy as np
 
 from .errors import ComputationError
+from .solvers import ipopt_options
 from .system import Gains
-from .verify import CONDITIONS, DCBounds, ProblemConstants, Verification, verify_gains
+from .verify import DCBounds, ProblemConstants, Verification, verify_gains
 
 OBJECTIVES = ("k2", "k1", "sigma", "c")
 
@@ -47,10 +48,6 @@ class DesignSettings:
     tol: float = 1e-12
     max_iter: int = 3000      #: Ipopt iteration limit
     conditions: str = "corrected"  #: design on the corrected (sound) or the printed ("paper") DC1-DC4
-
-    def __post_init__(self):
-        if self.conditions not in CONDITIONS:
-            raise ValueError(f"conditions must be one of {CONDITIONS}, got {self.conditions!r}")
 
     def __post_init__(self):
         from .validate import check_design_settings
@@ -163,9 +160,7 @@ def design_gains(pc: ProblemConstants, settings: DesignSettings = DesignSettings
         raise ValueError("objective 'c' needs k2_cap: the infimum of c is approached only as the gains grow without bound")
     nlp = _design_nlp(pc, settings)
     solver = ca.nlpsol("dptco_design", "ipopt", nlp.problem,
-                       {"ipopt.print_level": 0, "ipopt.sb": "yes", "print_time": False,
-                        "ipopt.tol": settings.tol, "ipopt.acceptable_tol": 1e-9,
-                        "ipopt.max_iter": settings.max_iter})
+                       ipopt_options(settings.tol, settings.max_iter, acceptable_tol=1e-9))
     t_start = time.perf_counter()
     sol = solver(x0=nlp.x0, lbx=nlp.lbx, ubx=nlp.ubx, lbg=-np.inf, ubg=0.0)
     wall = time.perf_counter() - t_start

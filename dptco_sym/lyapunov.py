@@ -26,6 +26,7 @@ import numpy as np
 import sympy as sp
 
 from .closed_loop import ClosedLoop
+from .solvers import ipopt_options
 
 
 # ------------------------------------------------------------------ SymPy
@@ -304,9 +305,7 @@ def falsify(lf: LyapunovFunctions, claim: str, *, radius: float = 10.0, theta_ra
     rel_s, viol_s = (np.asarray(a).ravel() for a in f_rel.map(samples)(Z.T))
     best_idx = list(np.argsort(-rel_s)[: max(1, starts // 2)])
     x0s = [Z[i] for i in best_idx] + [rng.uniform(rs.lb, rs.ub) for _ in range(starts - len(best_idx))]
-    solver = ca.nlpsol("falsify", "ipopt", {"x": z, "f": -rel},
-                       {"ipopt.print_level": 0, "ipopt.sb": "yes", "print_time": False, "ipopt.max_iter": 300,
-                        "ipopt.tol": 1e-10})
+    solver = ca.nlpsol("falsify", "ipopt", {"x": z, "f": -rel}, ipopt_options(1e-10, 300))
     statuses = []
     i0 = int(np.argmax(rel_s))
     cands = [(float(rel_s[i0]), float(viol_s[i0]), Z[i0])]

@@ -13,6 +13,7 @@ import casadi as ca
 import numpy as np
 
 from .errors import ComputationError, ScenarioError
+from .solvers import ipopt_options
 
 
 @dataclass(frozen=True)
@@ -93,8 +94,7 @@ class SourceSeeking:
         for i in range(self.n_agents):
             d = z + ca.DM(self.offsets[i])
             total += self.s1[i] * ca.sumsqr(d - ca.DM(self.source)) + self.s2[i] * ca.sumsqr(d - ca.DM(self.y0[i]))
-        solver = ca.nlpsol("zstar", "ipopt", {"x": z, "f": total},
-                           {"ipopt.print_level": 0, "ipopt.sb": "yes", "print_time": False, "ipopt.tol": 1e-14})
+        solver = ca.nlpsol("zstar", "ipopt", {"x": z, "f": total}, ipopt_options(1e-14))
         sol = solver(x0=np.zeros(self.n))
         status = solver.stats()["return_status"]
         if not solver.stats()["success"]:

@@ -26,7 +26,6 @@ A failed integration raises :class:`~dptco_sym.errors.ComputationError` whose
 from __future__ import annotations
 
 import math
-import sys
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -38,6 +37,7 @@ from .closed_loop import ClosedLoop
 from .errors import ComputationError, as_interrupt
 from .jsonio import dumps, savez_atomic, write_json_atomic  # noqa: F401
 from .system import Gains, NetworkedSystem
+from .solvers import progress_bar
 
 METHODS = ("scaled", "physical", "rk4")
 S_CAP = 1e12  #: largest mu-clock value integrated (s has no useful relative precision beyond)
@@ -178,11 +178,7 @@ def _readable(exc: Exception, where: str, method: str = "physical") -> str:
 
 
 def _progress(total: int, enabled: bool, desc: str):
-    if not enabled:
-        return None
-    from tqdm import tqdm
-
-    return tqdm(total=total, desc=desc, unit="seg", delay=2.0, file=sys.stderr, leave=False)
+    return progress_bar(total, desc, "seg", enabled=enabled)
 
 
 KRYLOV_FROM = 200  #: state count from which newton_scheme "auto" leaves plain sparse factorisation

@@ -276,6 +276,10 @@ def check_design_settings(s) -> None:
                            "attained)", where=w)
     _finite("tol", s.tol, "a tolerance in (0, 1)", lo=0.0, hi=1.0, hi_open=True)
     _integer("max_iter", s.max_iter, 1, 1_000_000, "Ipopt iterations")
+    from .verify import CONDITIONS
+
+    if s.conditions not in CONDITIONS:
+        raise SettingError("conditions (--conditions)", f"one of {', '.join(CONDITIONS)}", s.conditions, where=w)
 
 
 # ------------------------------------------------------------------ time budgets
