@@ -16,22 +16,27 @@ a corrected value where the printed one fails, and a witness state):
 """
 from __future__ import annotations
 
-import json
 import math
-from dataclasses import dataclass, field, fields, replace
-from pathlib import Path
+from dataclasses import dataclass, field, fields
 
 import numpy as np
 
+from .certify_report import write_report  # noqa: F401 (the CLI's entry)
 from .closed_loop import ClosedLoop
 from .design import DesignSettings, design_gains
 from .errors import ComputationError
-from .jsonio import write_json_atomic, write_text_atomic
+from .frontier import GAIN_NAMES, Frontier, converged, designed_over_frontier, frontier  # noqa: F401
 from .linear import late_phase
-from .lyapunov import (LyapunovConstants, LyapunovFunctions, U_matrix, falsify, reachable_basis,
-                       symbolic_lyapunov)
-from .solvers import progress_bar
+from .lyapunov import (
+    LyapunovConstants,
+    LyapunovFunctions,
+    U_matrix,
+    falsify,
+    reachable_basis,
+    symbolic_lyapunov,
+)
 from .simulate import SimulationResult, SimulationSettings, simulate
+from .solvers import progress_bar
 from .system import Gains, NetworkedSystem
 from .verify import Verification, problem_constants, verdict_lines, verify_gains
 
@@ -107,107 +112,6 @@ class TauClaim(Claim):
     exponent: float | None = None     #: tau ~ mu^exponent near T
     exponent_accuracy: float | None = None
     rate: float | None = None         #: the late-phase growth rate r of the mapped errors
-
-
-@dataclass(frozen=True)
-class Frontier:
-    """The empirical gain frontier: the smallest common factor on the chosen gains that still converges
-    at T (None when the given gains do not converge), and the bisection's trials."""
-
-    scale: float | None
-    reason: str = ""
-    bracket: tuple[float, float] | None = None
-    gains_scaled: tuple[str, ...] = ()
-    trials: tuple[dict, ...] = ()
-    ratios_log10: dict | None = None           #: log10(designed / frontier) per gain
-    certified_over_frontier_log10: float | None = None
-
-    def to_dict(self) -> dict:
-        doc = {"scale": self.scale, "certified_over_frontier_log10": self.certified_over_frontier_log10,
-               "trials": list(self.trials)}
-        if self.reason:
-            doc["reason"] = self.reason
-        if self.bracket is not None:
-            doc["bracket"] = list(self.bracket)
-        if self.gains_scaled:
-            doc["gains_scaled"] = list(self.gains_scaled)
-        if self.ratios_log10 is not None:
-            doc["ratios_log10"] = self.ratios_log10
-        return doc
-
-
-# ------------------------------------------------------------- convergence
-def converged(res: SimulationResult, tol: float = 1e-6) -> tuple[bool, str]:
-    """Prescribed-time convergence with bounded internal signals: the run reaches T, the
-    error at T is below ``tol`` and the scaled errors do not grow over the second half of the
-    mu-clock (they stay within 10x of their maximum over the first half)."""
-    if res.failure:
-        return False, f"integration failed: {res.failure}"
-    if res.error_at_T is None or not res.error_at_T <= tol:
-        return False, f"error at T {res.error_at_T:.3g} > {tol:g}"
-    s = res.scaled.get("s")
-    if s is None:
-        return True, "converged (physical run)"
-    mag = np.linalg.norm(np.hstack([res.scaled["e_r_tilde"], res.scaled["e_s_tilde"]]), axis=1)
-    half = s >= s[-1] / 2
-    first, second = mag[~half].max(), mag[half].max()
-    if second > 10 * first:
-        return False, f"scaled errors grow (max {second:.3g} in the second half vs {first:.3g})"
-    return True, "converged with bounded scaled errors"
-
-
-GAIN_NAMES = ("c", "k1", "k2", "sigma")
-
-
-def frontier(system: NetworkedSystem, direction: Gains | None = None, *, which: tuple[str, ...] = GAIN_NAMES,
-             tol: float = 1e-6, iterations: int = 10, progress=None) -> Frontier:
-    """Bisect (in log scale) for the smallest factor on the gains that still converges at T.
-
-    ``direction`` defaults to the scenario's gains; ``which`` names the gains the factor multiplies
-    (all of c, k1, k2, sigma by default, iota fixed), so a user can scale, say, only k2.
-    """
-    base = direction or system.gains
-    unknown = set(which) - set(GAIN_NAMES)
-    if unknown or not which:
-        raise ValueError(f"frontier gains must be a non-empty subset of {GAIN_NAMES}, got {which}")
-    settings = SimulationSettings.from_scenario(system.scenario, t_end=system.schedule.T + system.schedule.t0,
-                                                segments=20, points_per_segment=5, rtol=1e-8, atol=1e-10,
-                                                max_num_steps=50000)
-
-    def ok(factor: float) -> tuple[bool, str]:
-        try:
-            res = simulate(system, settings, gains=base.scaled(factor, which))
-        except ComputationError as exc:
-            return False, exc.reason
-        return converged(res, tol)
-
-    trials = []
-    good, why = ok(1.0)
-    trials.append({"scale": 1.0, "converged": good, "why": why})
-    if not good:
-        return Frontier(None, f"the given gains do not converge ({why})", trials=tuple(trials))
-    lo = 1.0
-    while True:
-        lo /= 10.0
-        g, w = ok(lo)
-        trials.append({"scale": lo, "converged": g, "why": w})
-        if not g:
-            break
-        if lo < 1e-8:
-            return Frontier(lo, "converges for every factor tried (down to 1e-8)", gains_scaled=tuple(which),
-                            trials=tuple(trials))
-    hi = lo * 10.0
-    for _ in range(iterations):
-        mid = math.sqrt(lo * hi)
-        g, w = ok(mid)
-        trials.append({"scale": mid, "converged": g, "why": w})
-        if g:
-            hi = mid
-        else:
-            lo = mid
-        if progress:
-            progress()
-    return Frontier(hi, bracket=(lo, hi), gains_scaled=tuple(which), trials=tuple(trials))
 
 
 # ------------------------------------------------------------- report
@@ -389,18 +293,6 @@ def _trajectory(system: NetworkedSystem, lf: LyapunovFunctions):
     return sim, slacks, traj
 
 
-def designed_over_frontier(designed: Gains, base: Gains, front: Frontier) -> Frontier:
-    """The frontier with log10 of the largest ratio, per gain, between designed gains and the frontier
-    gains (the base gains scaled by the frontier's factor)."""
-    if front.scale is None:
-        return front
-    fg = base.scaled(front.scale, front.gains_scaled or GAIN_NAMES)
-    ratios = {"c": designed.c / fg.c, "k1": float(np.max(designed.k1 / fg.k1)),
-              "k2": float(np.max(designed.k2 / fg.k2)), "sigma": float(np.max(designed.sigma / fg.sigma))}
-    logs = {k: math.log10(r) for k, r in ratios.items()}
-    return replace(front, ratios_log10=logs, certified_over_frontier_log10=max(logs.values()))
-
-
 def _design_and_frontier(system: NetworkedSystem, pc, with_frontier: bool, frontier_gains, progress: bool,
                          designed: Gains | None):
     """The design to compare with (``designed``, else the default design on the corrected conditions)
@@ -481,118 +373,3 @@ def _late_phase(system: NetworkedSystem, gains: Gains) -> dict:
         return {"rate": None, "verdict": None, "note": f"skipped: more than {LATE_PHASE_MAX_STATES} states"}
     lp = late_phase(cl)
     return {"rate": lp.rate, "accuracy": lp.accuracy, "verdict": lp.verdict}
-
-
-def _report_claims(report: CertifyReport) -> list[str]:
-    fmt = lambda x: "-" if x is None else f"{x:.6g}"
-    lines = ["## The paper's claims", "",
-             "| claim | label | holds | checked by | printed | corrected |", "|---|---|---|---|---|---|"]
-    for c in report.claims:
-        lines.append(f"| {c.name} | {c.label} | {'yes' if c.holds else '**no**'} | {c.checked_by} | "
-                     f"{fmt(c.printed)} | {fmt(c.corrected)} |")
-    lines.append("")
-    for c in report.claims:
-        if c.note or c.witness:
-            lines.append(f"- **{c.name}**: {c.note}")
-        if c.witness:
-            w = json.dumps({k: (np.round(v, 6).tolist() if isinstance(v, list) else v) for k, v in c.witness.items()})
-            lines.append(f"  witness: `{w[:600]}{'...' if len(w) > 600 else ''}`")
-    return lines
-
-
-def _report_conditions(v: Verification) -> list[str]:
-    lines = []
-    for title, conds in (("as printed", v.conditions),
-                         ("with the corrected constants (the sound verdict)", v.corrected.conditions)):
-        lines += ["", f"## Design criteria for the scenario's gains, {title}", ""]
-        for name, d in conds.items():
-            short = getattr(d, "orders_of_magnitude_short", None)
-            extra = d.reason or (f"{short:.1f} orders of magnitude short" if short is not None else "")
-            lines.append(f"- {name}: {'holds' if d.holds else '**fails**'} {extra}".rstrip())
-    c_star, k_t = v.constants["c_star"], v.conditions["small_gain"].k_tilde
-    if c_star <= 0 or k_t <= 0:
-        lines += ["", f"With these gains c* = {c_star:.4g} and k~ = {k_t:.4g}: "
-                  "the right-hand sides of (eq:dot_U) and (eq:dot_W) then contain growth terms "
-                  "(-c* U >= 0, -k~ W >= 0), so where they hold they hold vacuously; Lemma 3 and "
-                  "Theorem 1 make no promise for these gains."]
-    return lines
-
-
-def _report_trajectory(t: dict) -> list[str]:
-    lines = ["", "## Along the simulated trajectory", ""]
-    if t.get("dot_U_min_slack") is None:
-        return lines + [f"- no trajectory: {t.get('failure', 'the simulation failed')}"]
-    return lines + [
-        f"- minimum slack of (eq:dot_U): {t['dot_U_min_slack']:.4g} "
-        f"({100 * t['dot_U_violated_fraction']:.1f} % of the points violate it); corrected form: "
-        f"{t['dot_U_corrected_min_slack']:.4g}",
-        f"- minimum slack of (eq:dot_W): {t['dot_W_min_slack']:.4g} "
-        f"({100 * t['dot_W_violated_fraction']:.1f} % of the points violate it); corrected form: "
-        f"{t['dot_W_corrected_min_slack']:.4g}",
-        f"- the run {'converges' if t['converged'] else 'does not converge'}: {t['convergence']}; "
-        f"error at T {t['error_at_T']:.3g}"]
-
-
-LATE_PHASE_TEXT = {
-    "bounded": "the scaled errors stay bounded near T.",
-    "growing": "the scaled errors grow like exp({rate:.3g} s) near T, so prescribed-time convergence with bounded "
-               "internal signals fails for these gains on this graph, and the integration cost grows with them.",
-    "undecided": "the gains are too stiff for the eigenvalues to decide the sign.",
-}
-
-
-def _report_late_phase(lp: dict) -> list[str]:
-    if lp.get("rate") is None:
-        return []
-    return ["", "## Late phase, linearised", "",
-            f"The mu-clock loop linearised at its equilibrium for large ell (`dptco_sym.linear`) has "
-            f"largest real part **{lp['rate']:.4g}** (floating-point accuracy {lp['accuracy']:.2g}): "
-            + LATE_PHASE_TEXT[lp["verdict"]].format(rate=lp["rate"])]
-
-
-def _report_frontier(f: Frontier) -> list[str]:
-    lines = ["", "## Sufficient, not necessary", ""]
-    if f.scale is not None:
-        lines.append(f"The smallest common factor on (c, k1, k2, sigma) that still converges at T is "
-                     f"**{f.scale:.4g}** (bisection by simulation).")
-    if f.certified_over_frontier_log10 is not None:
-        lines.append(f"The designed gains exceed those frontier gains by up to "
-                     f"**10^{f.certified_over_frontier_log10:.2f}** "
-                     f"({', '.join(f'{k}: 10^{v:.1f}' for k, v in f.ratios_log10.items())}).")
-    return lines + [
-        "", "DC1-DC4 are sufficient conditions built from worst-case Young and norm bounds "
-        "(every cross term is bounded by its worst alignment, the Laplacian by lambda_2 and lambda_N, "
-        "M(q) by k_mlow and k_mbar over the whole box). A simulation only needs the actual trajectory "
-        "to stay bounded, so gains many orders of magnitude below the certificate still converge. "
-        "When the inequalities of Lemma 3 fail along a converging run, that shows the Lyapunov "
-        "argument is not tight (or, for eq:dot_W, not correct as printed), not that the controller fails.", ""]
-
-
-def write_report(report: CertifyReport, system: NetworkedSystem, out: Path) -> Path:
-    """Markdown report with its figures."""
-    from . import plots
-
-    out.mkdir(parents=True, exist_ok=True)
-    figs = []
-    if report.slacks is not None:
-        fig = plots.slack_figure(report.slacks["t"], {"eq:dot_U slack": report.slacks["slack_U"],
-                                                      "eq:dot_W slack": report.slacks["slack_W"]},
-                                 "Slack of Lemma 3 along the trajectory (mu-clock form)")
-        fig.savefig(out / "slack.png", dpi=130, bbox_inches="tight")
-        figs.append("slack.png")
-    if report.sim is not None:
-        report.sim.plot(out)
-        figs += ["gradient.png", "formation.png"]
-    write_json_atomic(out / "certify.json", report.to_dict())
-    sc = system.scenario
-    lines = [f"# Certification report: {sc.name}", "",
-             f"Scenario `{sc.path}`: N = {system.N}, model `{sc.model.kind}`, schedule `{sc.schedule.kind}`, "
-             f"T = {sc.schedule.T}.", "",
-             *(f"**{line}**" + "  " for line in verdict_lines(report.verification)), ""]
-    lines += _report_claims(report) + _report_conditions(report.verification)
-    lines += _report_trajectory(report.trajectory) + _report_late_phase(report.late_phase)
-    lines += _report_frontier(report.frontier)
-    lines += [f"![{fig}]({fig})" for fig in figs]
-    path = out / "report.md"
-    write_text_atomic(path, "\n".join(lines) + "\n")
-    return path
