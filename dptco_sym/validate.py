@@ -144,6 +144,8 @@ def check_output_file(path, flag: str) -> Path:
     p = Path(path)
     if p.is_dir():
         raise SettingError(flag, "a file path; it is an existing directory", str(p))
+    if p.exists() and not p.is_file():   # /dev/null, a FIFO: an atomic rename would replace it
+        raise SettingError(flag, "a regular file path; it is an existing device, pipe or socket", str(p))
     parent = p.parent if str(p.parent) else Path(".")
     if not parent.exists():
         raise SettingError(flag, f"a path in an existing directory; {parent} does not exist", str(p))

@@ -175,8 +175,10 @@ FLAG_VALUES = st.one_of(st.sampled_from(["0", "-1", "nan", "inf", "-inf", "1e308
                              "--method", "--newton-scheme", "--out"]), value=FLAG_VALUES)
 def test_simulate_flags_are_validated_before_running(tmp_path_factory, flag, value):
     out = tmp_path_factory.mktemp("hyp") / "o"
+    # an --out value is taken inside the temporary directory (relative) so nothing lands in the checkout
+    given_out = value if value == "/dev/null" else str(out.parent / value.lstrip("/"))
     argv = ["simulate", str(write_scenario(out.parent, dict(paper_dict(), simulation={"t_end": 2.05}))),
-            "--out", str(out) if flag != "--out" else value, "--quiet", "--method", "physical",
+            "--out", str(out) if flag != "--out" else given_out, "--quiet", "--method", "physical",
             "--stop-distance", "0.2"]
     if flag != "--out":
         argv += [flag, value]
@@ -190,8 +192,8 @@ def test_design_flags(tmp_path_factory, flag, value):
     tmp = tmp_path_factory.mktemp("hyp")
     path = write_scenario(tmp, paper_dict())
     argv = ["design", path, flag, value]
-    if flag == "--write":
-        argv[-1] = str(tmp / value) if value and "/" not in value and value not in (".", "..") else value
+    if flag == "--write":   # inside the temporary directory, never in the checkout
+        argv[-1] = value if value == "/dev/null" else str(tmp / value.lstrip("/"))
     check_cli_answer(*run_guarded(argv))
 
 
