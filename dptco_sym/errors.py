@@ -76,7 +76,7 @@ class Interrupted(KeyboardInterrupt):
     def exit_code(self) -> int:
         return 128 + self.signum
 
-    def with_partial(self, partial: object) -> "Interrupted":
+    def with_partial(self, partial: object) -> Interrupted:
         return Interrupted(self.signum, partial)
 
 

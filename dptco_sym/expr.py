@@ -110,9 +110,7 @@ def parse_expression(text: str, symbols: Mapping[str, sp.Symbol]) -> sp.Expr:
     except (ValueError, RecursionError, MemoryError) as exc:  # e.g. an integer literal of 5000 digits
         raise ExpressionError(f"cannot parse {_shown(text)}: {type(exc).__name__}: "
                               f"{str(exc)[:120]}") from None
-    count = 0
-    for _ in ast.walk(tree):
-        count += 1
+    for count, _ in enumerate(ast.walk(tree), start=1):
         if count > MAX_NODES:
             raise ExpressionError(f"expression with more than {MAX_NODES} syntax nodes: {_shown(text)}")
     expr, _value = _convert(tree.body, symbols, text, 0)
@@ -150,7 +148,7 @@ def expanded_terms(expr: sp.Basic) -> float:
     return walk(expr)
 
 
-def _check_constant(value: float | complex, part: str, text: str) -> float:
+def _check_constant(value: complex, part: str, text: str) -> float:
     if isinstance(value, complex) or not math.isfinite(value):
         raise ExpressionError(f"{part!r} in {_shown(text)} is not a finite real number")
     if abs(value) > MAX_CONSTANT:
@@ -317,7 +315,7 @@ def evaluate(expr: sp.Basic, values: Mapping[sp.Symbol, np.ndarray]) -> np.ndarr
         return out
 
     with np.errstate(all="ignore"):
-        return np.asarray(walk(e if isinstance(e := sp.sympify(expr), sp.Basic) else e), dtype=float)
+        return np.asarray(walk(sp.sympify(expr)), dtype=float)
 
 
 def check_finite_real(expr: sp.Basic, values: Mapping[sp.Symbol, np.ndarray]) -> tuple[bool, dict | None]:

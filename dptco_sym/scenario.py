@@ -217,7 +217,7 @@ class _Table:
             raise ScenarioError(self.file, self.key(name), "this required key; it is missing")
         return default
 
-    def sub(self, name: str, allowed: tuple[str, ...], required: bool = True) -> "_Table":
+    def sub(self, name: str, allowed: tuple[str, ...], required: bool = True) -> _Table:
         if name not in self.data and not required:
             return _Table(self.file, self.key(name), {}, allowed)
         return _Table(self.file, self.key(name), self.get(name), allowed)

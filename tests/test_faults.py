@@ -12,7 +12,6 @@ import time
 
 import numpy as np
 import pytest
-
 from conftest import PAPER, ROOT
 
 
@@ -111,15 +110,19 @@ def test_signal_during_batch_keeps_finished_runs(tmp_path):
 
 
 def test_atomic_writes_keep_the_old_file_on_failure(tmp_path):
-    from dptco_sym.jsonio import append_line_durable, atomic_open, savez_atomic, write_json_atomic
+    from dptco_sym.jsonio import (
+        append_line_durable,
+        atomic_open,
+        savez_atomic,
+        write_json_atomic,
+    )
 
     path = tmp_path / "summary.json"
     write_json_atomic(path, {"a": 1.0, "b": float("nan")})
     assert json.loads(path.read_text()) == {"a": 1.0, "b": None}
-    with pytest.raises(KeyboardInterrupt):
-        with atomic_open(path) as fh:
-            fh.write('{"a": 2')   # half a document, then the interrupt
-            raise KeyboardInterrupt
+    with pytest.raises(KeyboardInterrupt), atomic_open(path) as fh:
+        fh.write('{"a": 2')   # half a document, then the interrupt
+        raise KeyboardInterrupt
     assert json.loads(path.read_text()) == {"a": 1.0, "b": None}
     assert sorted(p.name for p in tmp_path.iterdir()) == ["summary.json"]
     savez_atomic(tmp_path / "t.npz", t=np.arange(3.0))

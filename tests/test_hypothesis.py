@@ -15,12 +15,17 @@ import math
 import threading
 
 import pytest
+from conftest import POLAR, paper_dict, write_scenario
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from conftest import POLAR, paper_dict, write_scenario
 from dptco_sym.cli import main
-from dptco_sym.expr import MAX_CONSTANT, ExpressionError, parse_expression, symbols_vector
+from dptco_sym.expr import (
+    MAX_CONSTANT,
+    ExpressionError,
+    parse_expression,
+    symbols_vector,
+)
 
 HANG_S = 30.0
 COMMON = dict(deadline=None, derandomize=True, suppress_health_check=list(HealthCheck), database=None)

@@ -7,14 +7,13 @@ stated), not from saved output.
 from __future__ import annotations
 
 import contextlib
-import copy
 import io
 import math
 
 import numpy as np
 import pytest
-
 from conftest import PAPER, POLAR, paper_dict, write_scenario
+
 from dptco_sym.cli import main
 from dptco_sym.errors import InputError, ScenarioError, SettingError
 from dptco_sym.expr import ExpressionError, parse_expression, symbols_vector
@@ -304,7 +303,7 @@ def test_degenerate_designs_fail_with_a_reason(tmp_path, edit):
         doc["schedule"]["a"] = 1e6
     else:
         doc["objective"].update(s1=1e-300, s2=0.0)
-    rc, out, err = run_main("design", write_scenario(tmp_path, doc))
+    rc, _, err = run_main("design", write_scenario(tmp_path, doc))
     assert rc in (0, 1), err
     assert "Traceback" not in err and "internal error" not in err
     if rc == 1:
@@ -312,7 +311,7 @@ def test_degenerate_designs_fail_with_a_reason(tmp_path, edit):
 
 
 def test_unexpected_exception_is_one_line_and_debug_shows_traceback(monkeypatch):
-    import dptco_sym.cli as cli
+    from dptco_sym import cli
 
     def boom(args):
         raise KeyError("a bug nobody found yet")
