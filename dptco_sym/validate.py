@@ -144,6 +144,8 @@ def check_output_file(path, flag: str) -> Path:
     p = Path(path)
     if p.is_dir():
         raise SettingError(flag, "a file path; it is an existing directory", str(p))
+    if p.exists() and not p.is_file():   # /dev/null, a FIFO: an atomic rename would replace it
+        raise SettingError(flag, "a regular file path; it is an existing device, pipe or socket", str(p))
     parent = p.parent if str(p.parent) else Path(".")
     if not parent.exists():
         raise SettingError(flag, f"a path in an existing directory; {parent} does not exist", str(p))
@@ -168,7 +170,7 @@ def _probe(directory: Path, flag: str, shown: str, size: int = 65536) -> None:
 
 def validate_args(args) -> None:
     """Check every flag value of a parsed command line (attributes absent for a verb are skipped)."""
-    g = lambda name: getattr(args, name, None)  # noqa: E731
+    g = lambda name: getattr(args, name, None)
     verb = g("verb")
     if g("t_eval") is not None:
         parse_t_eval(g("t_eval"))
