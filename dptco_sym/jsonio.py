@@ -1,4 +1,4 @@
-"""JSON output as CONTRACT.md asks: plain floats, and null (never NaN or inf) where a value is
+"""JSON output as docs/cli.md promises: plain floats, and null (never NaN or inf) where a value is
 undefined; and atomic file writes (temporary file in the same directory, fsync, os.replace), so an
 interrupted run never leaves a truncated output file behind."""
 from __future__ import annotations

@@ -79,7 +79,7 @@ class SourceSeeking:
 
     def casadi_gradient_difference(self, i: int, x, ybar_ref=None):
         """grad f^i(z* + x) - grad f^i(z*) without cancellation: the Hessian integrated along
-        the segment; for these quadratics exactly ``H^i x`` (DESIGN.md, "Numerics")."""
+        the segment; for these quadratics exactly ``H^i x`` (docs/numerics.md)."""
         return 2.0 * (self.s1[i] + self.s2[i]) * x
 
     # optimum -----------------------------------------------------------

@@ -1,10 +1,10 @@
-"""Scenario files (TOML, CONTRACT.md section 1) parsed into frozen dataclasses.
+"""Scenario files (TOML; every key in docs/scenario.md) parsed into frozen dataclasses.
 
 Every key is checked: unknown keys, missing required keys and out-of-range
 values raise :class:`~dptco_sym.errors.ScenarioError`, whose message names the
 file, the key and what was expected.
 
-Extensions beyond CONTRACT.md (documented in the README):
+Beyond the paper's example (all documented in docs/scenario.md):
 
 * ``model.kind = "planar_arm"`` with ``n_links`` and a ``[model.links]`` table
   (``mass``, ``length``, ``com``, ``inertia``), the n-link planar arm of
@@ -681,7 +681,7 @@ def closest_lower_bound(T_end: float) -> float:
 
 
 def parse_scenario(data: dict, file: str = "<scenario>") -> Scenario:
-    """Validate a decoded TOML document (see CONTRACT.md section 1)."""
+    """Validate a decoded TOML document (the format of docs/scenario.md)."""
     _check_nesting(data, file)
     try:
         return _parse(data, file)

@@ -1,7 +1,7 @@
 """Class K_T gains mu(t) (Definition 1) and their constants b, b', b~, derived with SymPy.
 
 Besides the constants, each schedule provides what the mu-clock integrator needs
-(DESIGN.md, "Numerics"): with ``ds = mu dt`` and ``ell = ln mu``,
+(docs/numerics.md): with ``ds = mu dt`` and ``ell = ln mu``,
 
 * ``g(ell) = mu_dot / mu^2`` (so ``d ell / ds = g`` and ``mu_tilde = g mu``);
 * ``tau(ell)``, the remaining time ``T + t0 - t`` at which ``mu = exp(ell)``;

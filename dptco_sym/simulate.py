@@ -712,7 +712,7 @@ def simulate(system: NetworkedSystem, settings: SimulationSettings = SimulationS
 
 
 def write_outputs(result: SimulationResult, out: Path) -> None:
-    """trajectory.npz, summary.json and the paper's figures (CONTRACT.md)."""
+    """trajectory.npz, summary.json and the paper's figures (docs/cli.md)."""
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     extra = {}
