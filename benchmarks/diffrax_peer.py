@@ -10,13 +10,12 @@ from __future__ import annotations
 import time
 
 import casadi as ca
+import jax
 import numpy as np
 
-import jax
-
 jax.config.update("jax_enable_x64", True)
-import diffrax
-import jax.numpy as jnp
+import diffrax  # noqa: E402 - float64 must be enabled before diffrax imports jax.numpy
+import jax.numpy as jnp  # noqa: E402
 
 MAX_STEPS = 300_000   #: diffrax stops (throw=False) after this many steps
 

@@ -223,7 +223,8 @@ def bench_workprecision(quick: bool) -> dict:
     def add(method, setting, wall, errors, extra=None):
         row = {"method": method, "setting": setting, "wall_s": wall, "errors": errors, **(extra or {})}
         rows.append(row)
-        print(f"  {method} {setting}: {wall:.3f} s wall, {row.get('cpu_s', float('nan')):.3f} s CPU, " + ", ".join(f"{k}: {v:.2e}" for k, v in errors.items())
+        print(f"  {method} {setting}: {wall:.3f} s wall, {row.get('cpu_s', float('nan')):.3f} s CPU, "
+              + ", ".join(f"{k}: {v:.2e}" for k, v in errors.items())
               + (f" ({row.get('failure')})" if row.get("failure") else ""), flush=True)
 
     def project(label, settings):
@@ -297,8 +298,13 @@ def scaling_case(N: int, jit: bool, linear_solver: str, newton_scheme: str = "au
     from dptco_sym.errors import ComputationError
     from dptco_sym.linear import late_phase_rate
     from dptco_sym.scenario import parse_scenario
-    from dptco_sym.simulate import (SimulationSettings, newton_scheme_for, scaled_integrator,
-                                    scaled_segment_rhs, simulate)
+    from dptco_sym.simulate import (
+        SimulationSettings,
+        newton_scheme_for,
+        scaled_integrator,
+        scaled_segment_rhs,
+        simulate,
+    )
     from dptco_sym.system import build_system
 
     t0, c0 = time.perf_counter(), time.process_time()
@@ -326,7 +332,8 @@ def scaling_case(N: int, jit: bool, linear_solver: str, newton_scheme: str = "au
     wall, cpu = time.perf_counter() - t0, time.process_time() - c0
     s = res.summary()
     return {"N": N, "states": cl.layout.n_scaled, "jac_nnz": int(J.nnz()), "block_nnz": int(block_nnz),
-            "build_s": build, "build_cpu_s": build_cpu, "integrate_s": wall, "integrate_cpu_s": cpu, "nsteps": s["nsteps"], "closest_to_T": s["closest_to_T"],
+            "build_s": build, "build_cpu_s": build_cpu, "integrate_s": wall, "integrate_cpu_s": cpu,
+            "nsteps": s["nsteps"], "closest_to_T": s["closest_to_T"],
             "target_closest": closest, "error_at_T": s["error_at_T"], "late_phase_rate": rate,
             "scaled_error_max": s.get("scaled_error_max"), "failure": failure, "jit": jit,
             "linear_solver": linear_solver, "newton_scheme": newton_scheme, "scheme_used": scheme,
@@ -652,7 +659,7 @@ def wp_markdown(r: dict) -> list[str]:
 
 
 # ------------------------------------------------------------------ report
-def write_markdown(results: dict) -> None:
+def write_markdown(results: dict) -> None:  # noqa: C901 - to be split (complexity above 15)
     m = results["machine"]
     L = ["# Benchmarks", "",
          f"Machine: {m['cpu']}, {m['cores']} cores, {m['memory']}; Python {m['python']}, CasADi {m['casadi']}, "
@@ -696,7 +703,8 @@ def write_markdown(results: dict) -> None:
                          f"{'-' if row['late_phase_rate'] is None else format(row['late_phase_rate'], '.3g')} | "
                          f"{row['build_s']:.1f} | {row.get('build_cpu_s', float('nan')):.1f} | "
                          f"{row['integrate_s']:.1f} | {row.get('integrate_cpu_s', float('nan')):.1f} | "
-                         f"{row['nsteps']} | {1e6 * row.get('integrate_cpu_s', row['integrate_s']) / row['nsteps']:.0f} | "
+                         f"{row['nsteps']} | "
+                         f"{1e6 * row.get('integrate_cpu_s', row['integrate_s']) / row['nsteps']:.0f} | "
                          f"{row['max_rss_MiB']:.0f} | {row['closest_to_T']:.2g} | {err} | {outcome} |")
             f = r[key].get("fit")
             if f:
@@ -732,7 +740,8 @@ def write_markdown(results: dict) -> None:
               "|---|---|---|---|---|"]
         for row in r["rows"]:
             verdict = ("yes" if row["converged"] else
-                       "not simulated (three smaller cycles already unbounded)" if row["why"].startswith("not simulated")
+                       "not simulated (three smaller cycles already unbounded)"
+                       if row["why"].startswith("not simulated")
                        else "no: " + row["why"][:60])
             L.append(f"| {row['N']} | {row['lambda_2']:.4g} | {row['c_min_DC2']:.4g} | {row['c_design']:.4g} | "
                      f"{verdict} |")
@@ -755,7 +764,8 @@ def write_markdown(results: dict) -> None:
         elif dk:
             L.append(f"- dask: skipped ({dk['skipped']}).")
         if r.get("load_average"):
-            L += ["", f"Wall times on a machine shared with other jobs (load average {r['load_average'][0]:.1f} on its 2 "
+            L += ["", "Wall times on a machine shared with other jobs (load average "
+                  f"{r['load_average'][0]:.1f} on its 2 "
                   "cores at the end): a speed-up above 2 on 2 cores shows how much the load moved between the "
                   "serial and the parallel runs, so these speed-ups are indicative only."]
         L.append("")

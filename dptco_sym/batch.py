@@ -15,6 +15,7 @@ exact run from the base scenario and the record alone.
 from __future__ import annotations
 
 import concurrent.futures
+import contextlib
 import copy
 import os
 import time
@@ -169,7 +170,7 @@ def _submit_all(executor, runs):
     return futures, concurrent.futures.as_completed(futures), lambda fs: [f.cancel() for f in fs]
 
 
-def run_batch(runs: list[BatchRun], executor=None, workers: int | None = None,
+def run_batch(runs: list[BatchRun], executor=None, workers: int | None = None,  # noqa: C901 - to be split
               out: str | Path | None = None, progress: bool = True) -> BatchResult:
     """Run every ``BatchRun``; records stream to ``out/results.jsonl`` in completion order.
 
@@ -196,7 +197,7 @@ def run_batch(runs: list[BatchRun], executor=None, workers: int | None = None,
     if out is not None:
         out = Path(out)
         out.mkdir(parents=True, exist_ok=True)
-        sink = open(out / "results.jsonl", "a", encoding="utf-8")
+        sink = open(out / "results.jsonl", "a", encoding="utf-8")  # noqa: SIM115 - closed in the finally below
     bar = progress_bar(len(runs), "batch", "run", enabled=progress, leave=True, delay=0.0)
     results = []
     interrupted, finished = None, False
@@ -256,10 +257,8 @@ def _stop_workers(executor: ProcessPoolExecutor) -> None:
     procs = list(getattr(executor, "_processes", {}).values())
     executor.shutdown(wait=False, cancel_futures=True)
     for proc in procs:
-        try:
+        with contextlib.suppress(Exception):   # already gone
             proc.terminate()
-        except Exception:  # noqa: BLE001 - already gone
-            pass
     for proc in procs:
         proc.join(timeout=2.0)
         if proc.is_alive():

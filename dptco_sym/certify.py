@@ -138,7 +138,8 @@ class CertifyReport:
                 "corrected": self.verification.corrected.to_dict(), "late_phase": self.late_phase}
 
     def summary_text(self) -> str:
-        fmt = lambda x: "-" if x is None else f"{x:.4g}"
+        def fmt(x):
+            return "-" if x is None else f"{x:.4g}"
         lines = [f"{'claim':<13}{'label':<14}{'holds':<7}{'checked by':<15}{'printed':>12}{'corrected':>12}"]
         ineqs = []
         for c in self.claims:
@@ -151,7 +152,8 @@ class CertifyReport:
             lines += ["", f"{'inequality':<13}{'label':<14}{'as printed':<12}{'worst violation':>16}"
                           f"{'corrected':>11}{'worst violation':>16}  checked by"]
             for c in ineqs:
-                yes = lambda h: "holds" if h else "FAILS"
+                def yes(h):
+                    return "holds" if h else "FAILS"
                 lines.append(f"{c.name:<13}{c.label:<14}{yes(c.holds):<12}"
                              f"{fmt(c.worst_violation_printed):>16}{yes(c.corrected_holds):>11}"
                              f"{fmt(c.worst_violation_corrected):>16}  {c.checked_by}")

@@ -17,7 +17,8 @@ if TYPE_CHECKING:
 
 
 def _report_claims(report: CertifyReport) -> list[str]:
-    fmt = lambda x: "-" if x is None else f"{x:.6g}"
+    def fmt(x):
+        return "-" if x is None else f"{x:.6g}"
     lines = ["## The paper's claims", "",
              "| claim | label | holds | checked by | printed | corrected |", "|---|---|---|---|---|---|"]
     for c in report.claims:

@@ -7,6 +7,7 @@ Exit codes: 0 success, 1 failed computation (readable reason; partial results ke
 from __future__ import annotations
 
 import argparse
+import contextlib
 import os
 import sys
 from pathlib import Path
@@ -15,6 +16,7 @@ from . import __version__
 from .errors import ComputationError, ModelError, ScenarioError
 
 EXIT_NOT_CERTIFIED = 3  #: verify/certify --strict: the verdict is negative
+JSON_HELP = "print one JSON document on stdout (keys: docs/cli.md; default: a readable table)"
 
 
 def _symbolic_budget(sc):
@@ -143,9 +145,8 @@ def write_designed_scenario(sc, result, out: str) -> None:
 
 
 def cmd_simulate(args) -> int:
-    from .simulate import SimulationSettings, simulate, write_outputs
-
     from .errors import Interrupted
+    from .simulate import SimulationSettings, simulate, write_outputs
 
     system = _load(args.scenario)
     t_eval = _parse_t_eval(args.t_eval)
@@ -228,7 +229,8 @@ def cmd_certify(args) -> int:
 
     which = tuple(x.strip() for x in args.frontier_gains.split(",") if x.strip())
     if not which or set(which) - set(GAIN_NAMES):
-        raise ScenarioError("<command line>", "--frontier-gains", f"a comma-separated subset of {', '.join(GAIN_NAMES)}",
+        raise ScenarioError("<command line>", "--frontier-gains",
+                            f"a comma-separated subset of {', '.join(GAIN_NAMES)}",
                             args.frontier_gains)
     from .errors import as_interrupt
 
@@ -305,16 +307,17 @@ def build_parser() -> argparse.ArgumentParser:
                 "Compute the design constants of the scenario and check DC1-DC4 and the small-gain "
                 "test for its [gains].")
     _scenario_arg(v)
-    v.add_argument("--json", action="store_true", help="print one JSON document on stdout (keys: docs/cli.md; default: a readable table)")
+    v.add_argument("--json", action="store_true", help=JSON_HELP)
     v.add_argument("--strict", action="store_true",
                    help="exit 3 when the gains are not certified (default: exit 0 with either verdict)")
     v.set_defaults(func=cmd_verify)
 
     d = _parser(sub, "design", "certified gains by NLP (Ipopt)",
-                "Find gains satisfying DC1-DC4 (the corrected ones by default) with a relative margin on every strict inequality, "
+                "Find gains satisfying DC1-DC4 (the corrected ones by default) with a relative margin on "
+                "every strict inequality, "
                 "minimising max_i of one gain.")
     _scenario_arg(d)
-    d.add_argument("--json", action="store_true", help="print one JSON document on stdout (keys: docs/cli.md; default: a readable table)")
+    d.add_argument("--json", action="store_true", help=JSON_HELP)
     d.add_argument("--margin", type=float, default=0.01,
                    help="relative margin on every strict inequality, in (0, 10)")
     d.add_argument("--write", metavar="OUT.toml",
@@ -385,7 +388,7 @@ def build_parser() -> argparse.ArgumentParser:
                 "Check Lemma 3's identities, sandwich bounds and derivative inequalities on the scenario "
                 "(symbolic, exact or sampled+ipopt, as labelled), along a trajectory, and the gain frontier.")
     _scenario_arg(c)
-    c.add_argument("--json", action="store_true", help="print one JSON document on stdout (keys: docs/cli.md; default: a readable table)")
+    c.add_argument("--json", action="store_true", help=JSON_HELP)
     c.add_argument("--out", metavar="DIR", help="write report.md with figures to DIR (default: no report)")
     c.add_argument("--frontier-gains", default="c,k1,k2,sigma", metavar="LIST",
                    help="comma-separated gains the frontier factor multiplies")
@@ -414,10 +417,8 @@ def _signal_handlers():
 
     old = {}
     for sig in (signal.SIGINT, signal.SIGTERM):
-        try:
+        with contextlib.suppress(ValueError, OSError):   # not the main thread: keep Python's defaults
             old[sig] = signal.signal(sig, handler)
-        except (ValueError, OSError):   # not the main thread: keep Python's defaults
-            pass
     return old
 
 
@@ -488,10 +489,8 @@ def main(argv=None) -> int:
               "traceback)", file=sys.stderr)
         return 1
     except BrokenPipeError:   # e.g. `dptco regressor ... | head`
-        try:
-            sys.stdout = open(os.devnull, "w")
-        except OSError:
-            pass
+        with contextlib.suppress(OSError):
+            sys.stdout = open(os.devnull, "w")  # noqa: SIM115 - replaces stdout for the rest of the process
         return 1
     except SystemExit:
         raise
@@ -514,10 +513,8 @@ def main(argv=None) -> int:
     finally:
         _SYMBOLIC_BUDGET[0] = None
         for sig, h in old.items():
-            try:
+            with contextlib.suppress(ValueError, OSError, TypeError):
                 signal.signal(sig, h)
-            except (ValueError, OSError, TypeError):
-                pass
 
 
 def _one_line_usage_errors(parser: argparse.ArgumentParser) -> None:

@@ -184,10 +184,7 @@ class ClosedLoop:
             d_eV.append(g.iota * gg * (eVi - m) + g.c * LX[i])
             d_e1.append(g.iota * gg * e1i + e2i - k1 * e1i - D)
             qd_hat = e2i - k1 * e1i
-            if q_given is None:
-                qi = ca.DM(self.z_star + self.offsets[i]) + inv_mu_iota * Xri
-            else:
-                qi = _agent(q_given, i, n)
+            qi = ca.DM(self.z_star + self.offsets[i]) + inv_mu_iota * Xri if q_given is None else _agent(q_given, i, n)
             qdi = ca.exp((1 - g.iota) * ell) * qd_hat
             zh1 = ((g.iota - 1) * gg + k1) * qd_hat + g.iota * k1 * gg * e1i
             zh2 = k1 * e1i
@@ -339,7 +336,8 @@ class ClosedLoop:
         shared = np.arange(nx * N, n_all)
         rr, cc = (np.asarray(a) for a in sp.get_triplet())
         key = cc * n_all + rr          # column-major: increasing in nonzero order
-        nz_of = lambda r, c: np.searchsorted(key, c * n_all + r)
+        def nz_of(r, c):
+            return np.searchsorted(key, c * n_all + r)
         return sp, nz_of(rows, cols), nz_of(shared, shared)
 
     def scaled_block_jacobian(self, X: ca.MX, pattern=None) -> ca.MX:

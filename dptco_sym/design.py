@@ -23,8 +23,8 @@ from __future__ import annotations
 
 import math
 import time
-from fractions import Fraction
 from dataclasses import dataclass
+from fractions import Fraction
 
 import casadi as ca
 import numpy as np
@@ -157,7 +157,8 @@ def design_gains(pc: ProblemConstants, settings: DesignSettings = DesignSettings
     if settings.objective not in OBJECTIVES:
         raise ValueError(f"objective must be one of {OBJECTIVES}, got {settings.objective!r}")
     if settings.objective == "c" and settings.k2_cap is None:
-        raise ValueError("objective 'c' needs k2_cap: the infimum of c is approached only as the gains grow without bound")
+        raise ValueError("objective 'c' needs k2_cap: the infimum of c is approached only as the gains grow "
+                         "without bound")
     nlp = _design_nlp(pc, settings)
     solver = ca.nlpsol("dptco_design", "ipopt", nlp.problem,
                        ipopt_options(settings.tol, settings.max_iter, acceptable_tol=1e-9))

@@ -36,7 +36,7 @@ class NotEnclosable(ValueError):
     """An expression outside what the interval evaluator handles (no proof is attempted)."""
 
 
-def interval_eval(expr: sp.Expr, env: dict):
+def interval_eval(expr: sp.Expr, env: dict):  # noqa: C901 - to be split (complexity above 15)
     """An outward-rounded interval enclosure of ``expr`` with symbols bound to intervals in ``env``."""
     if expr.is_Symbol:
         return env[expr]

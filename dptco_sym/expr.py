@@ -157,7 +157,7 @@ def _check_constant(value: complex, part: str, text: str) -> float:
     return value
 
 
-def _convert(node: ast.AST, symbols: Mapping[str, sp.Symbol], text: str,
+def _convert(node: ast.AST, symbols: Mapping[str, sp.Symbol], text: str,  # noqa: C901 - to be split
              depth: int) -> tuple[sp.Expr, float | None]:
     """(SymPy expression, its float value if it is constant else None)."""
     if depth > MAX_DEPTH:

@@ -80,7 +80,7 @@ class Graph:
 def graph_from_spec(spec, file: str = "<scenario>") -> Graph:
     """Build and check a scenario's graph; a disconnected graph is a ScenarioError (Assumption 1)."""
     edges = tuple(edges_of(spec.graph, spec.n_agents)) if spec.graph else tuple(spec.edges)
-    for k, (i, j, w) in enumerate(edges):
+    for k, (_i, _j, w) in enumerate(edges):
         if w <= 0:
             raise ScenarioError(file, f"network.edges[{k}][2]", "a positive weight", w)
     g = Graph(spec.n_agents, edges)

@@ -181,7 +181,8 @@ class LyapunovFunctions:
         V = self._U_expr(X, 1.0)
         W = self._W_expr(X, q)
         Wh = self._W_expr(X, q, 0.5)
-        dd = lambda f: ca.jtimes(f, X, F) + ca.jtimes(f, q, dq)
+        def dd(f):
+            return ca.jtimes(f, X, F) + ca.jtimes(f, q, dq)
         dU, dV, dW, dWh = dd(U), dd(V), dd(W), dd(Wh)
         rhs_U = -c.c_star * U + c.c_Delta * W
         rhs_W = -c.k_tilde * W + c.sigma_max * c.theta_norm2 + c.c_s / c.delta_low * U
@@ -235,7 +236,7 @@ class _ReachableStates:
     """Bounded states inside the reachable set (sum_i e~_v^i = 0, m = 0) as a decision vector
     z = [e_varpi, e_v (first N-1 agents), e_s1, e_s2, theta_tilde, ell, q] with its box."""
 
-    def __init__(self, lf: "LyapunovFunctions", radius: float, theta_radius: float, ell_range):
+    def __init__(self, lf: LyapunovFunctions, radius: float, theta_radius: float, ell_range):
         cl = lf.cl
         lay = cl.layout
         self.N, self.n, self.p = lay.N, lay.n, lay.p

@@ -22,8 +22,7 @@ from functools import cached_property
 import numpy as np
 import sympy as sp
 
-from .cache import (CacheFormatError, cache_key, matrix_from_srepr, matrix_to_srepr, progress,
-                    resolve_cache)
+from .cache import CacheFormatError, cache_key, matrix_from_srepr, matrix_to_srepr, progress, resolve_cache
 from .errors import ModelError
 from .expr import ExpressionError, parse_expression, symbols_vector
 from .planar import PlanarArmDerivation, load_regrouping, regroup_planar_arm
@@ -168,7 +167,7 @@ class ELModel:
     # ------------------------------------------------------------------ build
     @classmethod
     def from_mass_matrix(cls, name: str, coordinates, parameters, mass_matrix, coriolis=None,
-                         q_bounds=None, cache=True) -> "ELModel":
+                         q_bounds=None, cache=True) -> ELModel:
         """Parse string expressions (whitelist parser of :mod:`dptco_sym.expr`)."""
         q = symbols_vector(coordinates)
         theta = symbols_vector(parameters)

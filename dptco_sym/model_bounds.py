@@ -15,7 +15,6 @@ import sympy as sp
 from .errors import ModelError
 from .model import _RNG_SEED, ELModel
 
-
 #: q samples per theta vertex in the numeric search (a grid while it has >= 9 points per axis)
 Q_SAMPLE_BUDGET = 2_000_000
 #: theta vertices searched at most (2^12: twelve parameters with a nondegenerate range)

@@ -107,6 +107,7 @@ def objective_from_scenario(sc) -> SourceSeeking:
     s1, s2 = np.array(spec.s1), np.array(spec.s2)
     bad = np.nonzero(s1 + s2 <= 0)[0]
     if bad.size:
-        raise ScenarioError(sc.path, "objective.s1", f"s1 + s2 > 0 for every agent (Assumption 3); agents {bad.tolist()} fail")
+        raise ScenarioError(sc.path, "objective.s1",
+                            f"s1 + s2 > 0 for every agent (Assumption 3); agents {bad.tolist()} fail")
     return SourceSeeking(s1, s2, np.array(spec.source, dtype=float), np.array(spec.offsets, dtype=float),
                          np.array(sc.initial.y, dtype=float))

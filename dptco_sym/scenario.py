@@ -424,7 +424,7 @@ def _links(t: _Table, n_links: int) -> LinksSpec | None:
     return LinksSpec(mass, length, com, inertia)
 
 
-def _model(root: _Table, n_agents: int) -> ModelSpec:
+def _model(root: _Table, n_agents: int) -> ModelSpec:  # noqa: C901 - to be split (complexity above 15)
     t = root.sub(
         "model",
         ("kind", "theta", "theta_bounds", "coordinates", "parameters", "mass_matrix",
@@ -492,7 +492,7 @@ def _model(root: _Table, n_agents: int) -> ModelSpec:
     return spec
 
 
-def _check_custom_expressions(t: _Table, spec: ModelSpec, samples: int = 64) -> None:
+def _check_custom_expressions(t: _Table, spec: ModelSpec, samples: int = 64) -> None:  # noqa: C901 - to be split (complexity above 15)
     """Parse the custom mass matrix (and Coriolis matrix) with the whitelist, evaluate every
     entry at sample points of the coordinate box times the parameter boxes (corners and random
     points) and refuse an entry that is not a finite real number there; without q_bounds,
@@ -552,7 +552,8 @@ def _check_custom_expressions(t: _Table, spec: ModelSpec, samples: int = 64) -> 
             if not ok:
                 at = ", ".join(f"{k} = {v:.6g}" for k, v in sorted(where.items()))
                 raise t.err(f"{key}[{i}][{j}]", "an expression that is a finite real number over the "
-                            "coordinate box (q_bounds, else [-pi, pi]) and theta_bounds", f"{spec.__getattribute__(key)[i][j]} at {at}")
+                            "coordinate box (q_bounds, else [-pi, pi]) and theta_bounds",
+                            f"{spec.__getattribute__(key)[i][j]} at {at}")
     if spec.q_bounds is None:
         shift = {s: vals[s] + 2 * math.pi for s in q}
         for (i, j), e in M:
@@ -591,7 +592,8 @@ def _objective(root: _Table, n_agents: int, n: int) -> ObjectiveSpec:
     s2 = _per_agent_scalar(t, "s2", n_agents, lo=0.0, hi=LIMITS["s1, s2"])
     for i in range(n_agents):
         if s1[i] + s2[i] <= 0:
-            raise t.err("s1", f"s1 + s2 > 0 for every agent (Assumption 3: strong convexity); agent {i} has s1 + s2 = {s1[i] + s2[i]:g}")
+            raise t.err("s1", "s1 + s2 > 0 for every agent (Assumption 3: strong convexity); "
+                        f"agent {i} has s1 + s2 = {s1[i] + s2[i]:g}")
     if t.has("formation") and t.has("offsets"):
         raise t.err("formation", "either 'formation' or 'offsets', not both")
     if t.has("offsets"):

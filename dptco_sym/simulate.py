@@ -36,8 +36,8 @@ import numpy as np
 from .closed_loop import ClosedLoop
 from .errors import ComputationError, as_interrupt
 from .jsonio import dumps, savez_atomic, write_json_atomic  # noqa: F401
-from .system import Gains, NetworkedSystem
 from .solvers import progress_bar
+from .system import Gains, NetworkedSystem
 
 METHODS = ("scaled", "physical", "rk4")
 S_CAP = 1e12  #: largest mu-clock value integrated (s has no useful relative precision beyond)
@@ -81,7 +81,7 @@ class SimulationSettings:
         check_simulation_settings(self)   # SettingError (exit 2) naming the field and its flag
 
     @classmethod
-    def from_scenario(cls, sc, **overrides) -> "SimulationSettings":
+    def from_scenario(cls, sc, **overrides) -> SimulationSettings:
         sim = sc.simulation
         kw = dict(t_end=sim.t_end, rtol=sim.rtol, atol=sim.atol, closest=sim.closest)
         kw.update({k: v for k, v in overrides.items() if v is not None})
@@ -473,10 +473,12 @@ def _run_scaled(cl: ClosedLoop, settings: SimulationSettings, t_eval_pre) -> dic
     K = settings.points_per_segment
     F = scaled_integrator(cl, settings, np.linspace(0, 1, K + 1)[1:])
     ell_slice = cl.layout.scaled_slices()["ell"]
-    where = lambda a, b, x: (f"in the mu-clock segment s in [{a:.6g}, {b:.6g}] "
-                             f"(T - t = {float(sch.tau_from_ell(x[ell_slice][0])):.3g})")
+    def where(a, b, x):
+        return (f"in the mu-clock segment s in [{a:.6g}, {b:.6g}] "
+                                 f"(T - t = {float(sch.tau_from_ell(x[ell_slice][0])):.3g})")
     s_arr, Xarr, stats, failure = _segment_loop(F, X0, bounds, K, lambda a, b: b - a, where, "scaled",
-                                                settings, "scaled", scale=_norm_scale if settings.atol_norm else _unit_scale)
+                                                settings, "scaled",
+                                                scale=_norm_scale if settings.atol_norm else _unit_scale)
     conv = cl.physical_from_scaled.map(len(Xarr))
     rem, varpi, v, y, qdot, tau, th = (np.asarray(a).T for a in conv(Xarr.T))
     rem = rem.ravel()
@@ -528,7 +530,8 @@ def _run_physical(cl: ClosedLoop, settings: SimulationSettings, t_eval_pre) -> d
     sig = ca.SX.sym("sigma")
     rhs = par[1] * cl.physical(par[0] + sig * par[1], xs_sym)
     F = _cvodes("physical_cvodes", rhs, xs_sym, par, settings, np.linspace(0, 1, K + 1)[1:], t=sig)
-    where = lambda a, b, x: f"in physical time t in [{a:.9g}, {b:.9g}] (T - t = {T_end - a:.3g})"
+    def where(a, b, x):
+        return f"in physical time t in [{a:.9g}, {b:.9g}] (T - t = {T_end - a:.3g})"
     t, xs, stats, failure = _segment_loop(F, cl.initial_physical(), bounds, K, lambda a, b: [a, b - a], where,
                                           "physical", settings, "physical")
     arrs = _physical_arrays(cl, t, xs)
@@ -661,7 +664,8 @@ def simulate(system: NetworkedSystem, settings: SimulationSettings = SimulationS
     pre = runner(cl, settings, pre_eval)
     N, n, p = cl.layout.N, cl.layout.n, cl.layout.p
     K = len(pre["t"])
-    shape = lambda a, w: np.asarray(a).reshape(K, N, w)
+    def shape(a, w):
+        return np.asarray(a).reshape(K, N, w)
     t_last = float(pre["t"][-1])
     closest = float(pre["remaining"][-1])
     err_T = float(np.max(np.linalg.norm(pre["ybar_error"][-1], axis=1)))
@@ -696,7 +700,8 @@ def simulate(system: NetworkedSystem, settings: SimulationSettings = SimulationS
     H = system.objective.hessians()
     global_grad = np.linalg.norm(np.einsum("iab,kib->ka", H, parts["ybar_error"]), axis=1)
     result = SimulationResult(
-        method=settings.method, t=np.asarray(pre["t"]), **parts, global_gradient=global_grad, z_star=cl.z_star, T=sch.T, t0=sch.t0,
+        method=settings.method, t=np.asarray(pre["t"]), **parts, global_gradient=global_grad, z_star=cl.z_star,
+        T=sch.T, t0=sch.t0,
         t_end=settings.t_end, closest_to_T=closest, error_at_T=err_T, pre_T=mask, scaled=pre["scaled"],
         stats=stats, wall_s=time.perf_counter() - t_start, failure=failure, settings=settings)
     missing = [t for t in t_eval if not np.any(result.t == t)] if failure is None else []

@@ -30,11 +30,11 @@ class Gains:
     sigma: np.ndarray
 
     @classmethod
-    def from_spec(cls, spec) -> "Gains":
+    def from_spec(cls, spec) -> Gains:
         return cls(float(spec.c), float(spec.iota), np.array(spec.k1, dtype=float),
                    np.array(spec.k2, dtype=float), np.array(spec.sigma, dtype=float))
 
-    def scaled(self, factor: float, which: tuple[str, ...] = ("c", "k1", "k2", "sigma")) -> "Gains":
+    def scaled(self, factor: float, which: tuple[str, ...] = ("c", "k1", "k2", "sigma")) -> Gains:
         """The gains named in ``which`` multiplied by one factor (iota unchanged)."""
         f = {k: (factor if k in which else 1.0) for k in ("c", "k1", "k2", "sigma")}
         return Gains(self.c * f["c"], self.iota, self.k1 * f["k1"], self.k2 * f["k2"], self.sigma * f["sigma"])

@@ -170,7 +170,8 @@ def _probe(directory: Path, flag: str, shown: str, size: int = 65536) -> None:
 
 def validate_args(args) -> None:
     """Check every flag value of a parsed command line (attributes absent for a verb are skipped)."""
-    g = lambda name: getattr(args, name, None)
+    def g(name):
+        return getattr(args, name, None)
     verb = g("verb")
     if g("t_eval") is not None:
         parse_t_eval(g("t_eval"))

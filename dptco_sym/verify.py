@@ -167,7 +167,7 @@ class DCBounds:
     sigma: object      #: lower bound of sigma_min, max{b~, Q} (only for floats)
 
     @classmethod
-    def of(cls, pc: ProblemConstants, c, c_star, k_m_bar) -> "DCBounds":
+    def of(cls, pc: ProblemConstants, c, c_star, k_m_bar) -> DCBounds:
         cD, cs = c * pc.A, 4 * c**2 * pc.B
         Q = cD * cs / (c_star * pc.delta_low)
         k1b = cs * (cD / (c_star * pc.delta_low) + 1) / 2
@@ -330,7 +330,8 @@ def verify(system: NetworkedSystem, gains: Gains | None = None) -> Verification:
 
 def _condition_rows(conditions: dict) -> list[str]:
     lines = [f"  {'condition':<11}{'holds':<7}{'required':>13}{'actual':>13}{'ratio':>11}  note"]
-    fmt = lambda x, spec: "-" if x is None else format(x, spec)
+    def fmt(x, spec):
+        return "-" if x is None else format(x, spec)
     for name, d in conditions.items():
         req, act = fmt(d.required, ".4g"), fmt(d.actual, ".4g")
         if isinstance(d, SmallGain) and d.l1_l2 is None:

@@ -86,7 +86,7 @@ def test_failed_integration_returns_a_partial_result_with_its_status():
     r = dptco_sym.simulate(PAPER, t_end=2.5, max_num_steps=20)
     assert not r.success and r.status is dptco_sym.Status.max_steps_reached
     assert "CV_TOO_MUCH_WORK" in r.message and r.summary["failure"] == r.message
-    assert 1 <= len(r.t) and r.t[-1] < 2.0 and r.y.shape[0] == len(r.t)
+    assert len(r.t) >= 1 and r.t[-1] < 2.0 and r.y.shape[0] == len(r.t)
 
 
 @pytest.mark.parametrize("failure, status", [

@@ -14,7 +14,7 @@ from conftest import PAPER, ROOT, paper_dict
 
 distributed = pytest.importorskip("distributed")
 
-from dptco_sym.batch import make_runs, run_from_record, run_one
+from dptco_sym.batch import make_runs, run_from_record, run_one  # noqa: E402 - after the importorskip
 
 
 def readme_dask_snippet() -> str:

@@ -6,8 +6,8 @@ import json
 
 import pytest
 import sympy as sp
-
 from conftest import PAPER, POLAR, run_cli
+
 from dptco_sym import cache as cache_mod
 from dptco_sym.cache import CacheFormatError, DerivationCache, default_cache_dir, parse_srepr
 from dptco_sym.export import common_subexpressions, render

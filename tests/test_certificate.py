@@ -7,13 +7,13 @@ typed from DC1-DC4 with c*' = c / (2 delta_bar') - 2 iota b~.
 """
 from __future__ import annotations
 
-import math
-import numpy as np
-import pytest
 import tomllib
 
+import numpy as np
+import pytest
 from conftest import PAPER, ROOT, run_cli, run_json, variant
 from independent import laplacian_of, proven_k_m, recheck_corrected
+
 from dptco_sym.design import DesignSettings, design_gains, gains_at_bounds
 from dptco_sym.scenario import load_scenario
 from dptco_sym.system import build_system
@@ -55,7 +55,8 @@ GRAPHS = {
                             d["objective"].update(formation="polygon"),
                             d["initial"].update(y=[[float(i), 0.5 * i] for i in range(4)])),
     "weighted6": lambda d: (d["network"].pop("graph"),
-                            d["network"].update(edges=[[i, (i + 1) % 6, 0.5 + 0.3 * i] for i in range(6)] + [[0, 3, 2.0]])),
+                            d["network"].update(edges=[[i, (i + 1) % 6, 0.5 + 0.3 * i] for i in range(6)]
+                                                + [[0, 3, 2.0]])),
 }
 
 

@@ -134,7 +134,7 @@ def test_scenario_doc_examples_cover_every_model_kind_and_schedule_and_build():
     assert {d["schedule"]["kind"] for d in docs} == set(SCHEDULE_KINDS)
     for doc in docs:
         system = build_system(parse_scenario(doc, "docs/scenario.md"))
-        assert system.N == doc["network"]["n_agents"]
+        assert doc["network"]["n_agents"] == system.N
     planar = next(d for d in docs if d["model"]["kind"] == "planar_arm")
     # the base parameters derived from the links, as stated under the example:
     # J1R = I1 + m1 c1^2 + l1^2 m2, J2R = I2 + m2 c2^2, h2R = m2 c2

@@ -9,8 +9,8 @@ import subprocess
 import numpy as np
 import pytest
 import sympy as sp
-
 from conftest import PAPER, POLAR, run_cli
+
 from dptco_sym.export import export_casadi
 from dptco_sym.expr import parse_expression
 from dptco_sym.model import two_link

@@ -59,7 +59,7 @@ def test_signal_halfway_through_simulate_leaves_a_loadable_partial_result(tmp_pa
     assert "Traceback" not in err and f"interrupted by {signal.Signals(sig).name}" in err
     data = np.load(out / "trajectory.npz")
     t = data["t"]
-    assert 1 < len(t) and t[0] == 0.0 and np.all(np.diff(t) > 0) and t[-1] < 2.0
+    assert len(t) > 1 and t[0] == 0.0 and np.all(np.diff(t) > 0) and t[-1] < 2.0
     assert data["y"].shape == (len(t), 6, 2) and np.all(np.isfinite(data["y"]))
     summary = json.loads((out / "summary.json").read_text())
     assert summary["incomplete"] is True and "interrupted" in summary["failure"]

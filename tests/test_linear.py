@@ -2,8 +2,8 @@
 from __future__ import annotations
 
 import numpy as np
-
 from conftest import paper_dict
+
 from dptco_sym.closed_loop import ClosedLoop
 from dptco_sym.linear import late_phase_rate
 from dptco_sym.scenario import parse_scenario

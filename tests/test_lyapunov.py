@@ -6,8 +6,8 @@ import json
 import numpy as np
 import pytest
 import sympy as sp
-
 from conftest import ROOT, run_cli
+
 from dptco_sym.certify import converged, frontier, lyapunov_constants
 from dptco_sym.closed_loop import ClosedLoop
 from dptco_sym.design import design_gains
@@ -74,7 +74,8 @@ def test_derivatives_by_AD_match_finite_differences():
         q = lf.q_of(X)
         F, dq = (np.asarray(a).ravel() for a in cl.scaled_free_q(X, q))
         h = 1e-6 / max(1.0, np.abs(F).max())
-        out = lambda sgn: dict(zip(f.name_out(), (float(v) for v in f(X + sgn * h * F, q + sgn * h * dq))))
+        def out(sgn, X=X, q=q, h=h, F=F, dq=dq):
+            return dict(zip(f.name_out(), (float(v) for v in f(X + sgn * h * F, q + sgn * h * dq))))
         plus, minus, mid = out(1), out(-1), dict(zip(f.name_out(), (float(v) for v in f(X, q))))
         for name, d in (("U", "dU"), ("W", "dW"), ("W_half", "dW_half")):
             fd = (plus[name] - minus[name]) / (2 * h)

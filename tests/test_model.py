@@ -6,8 +6,8 @@ import subprocess
 import numpy as np
 import pytest
 import sympy as sp
-
 from conftest import POLAR, ROOT, run_cli, variant
+
 from dptco_sym.export import casadi_functions
 from dptco_sym.model import planar_arm, two_link
 

@@ -6,9 +6,9 @@ import itertools
 import numpy as np
 import pytest
 import sympy as sp
+from conftest import POLAR, run_cli, variant
 from mpmath import iv
 
-from conftest import POLAR, run_cli, variant
 from dptco_sym.enclosure import exact_positive_definite, interval_eval, proven_extreme_eigenvalues
 from dptco_sym.errors import ModelError
 from dptco_sym.model import ELModel, two_link

@@ -175,7 +175,8 @@ def test_custom_model_without_q_bounds_is_refused_at_parse_time(tmp_path):
 # ------------------------------------------------------------------ numbers, sizes, keys
 @pytest.mark.parametrize("section,key,value,fragment", [
     ("schedule", "T", 10**400, "float range"), ("gains", "c", 1e308, "gains.c"), ("gains", "k1", 1e300, "gains.k1"),
-    ("gains", "iota", 1e9, "gains.iota"), ("schedule", "a", 1e300, "schedule.a"), ("schedule", "t0", -1e300, "schedule.t0"),
+    ("gains", "iota", 1e9, "gains.iota"), ("schedule", "a", 1e300, "schedule.a"),
+    ("schedule", "t0", -1e300, "schedule.t0"),
     ("objective", "s1", 1e200, "objective.s1"), ("initial", "y", [[1e300, 0]] * 6, "initial.y[0][0]"),
     ("network", "n_agents", 20000, "at most 2000"), ("network", "n_agents", 10**6, "memory"),
     ("network", "n_agents", 2**63 - 1, "n_agents"), ("name", None, "x\ny", "name"),

@@ -4,8 +4,8 @@ from __future__ import annotations
 import dataclasses
 
 import pytest
-
 from conftest import PAPER, paper_dict, run_cli, variant, write_scenario
+
 from dptco_sym.errors import ScenarioError
 from dptco_sym.scenario import load_scenario, parse_scenario
 

@@ -6,8 +6,8 @@ import json
 import casadi as ca
 import numpy as np
 import pytest
-
 from conftest import PAPER, run_cli, variant
+
 from dptco_sym.closed_loop import ClosedLoop
 from dptco_sym.errors import ComputationError
 from dptco_sym.scenario import load_scenario

@@ -8,8 +8,8 @@ from concurrent.futures import ThreadPoolExecutor
 import casadi as ca
 import numpy as np
 import pytest
-
 from conftest import PAPER, paper_dict, run_cli
+
 from dptco_sym.batch import BatchRun, make_runs, run_batch
 from dptco_sym.closed_loop import ClosedLoop
 from dptco_sym.scenario import parse_scenario

@@ -5,14 +5,14 @@ from __future__ import annotations
 import importlib
 import json
 import math
-from fractions import Fraction
 import tomllib
+from fractions import Fraction
 
 import numpy as np
 import pytest
-
 from conftest import PAPER, run_cli, run_json, variant
 from independent import laplacian_of, proven_k_m, recheck_corrected
+
 from dptco_sym.design import DesignSettings, closed_form_c_star, design_gains
 from dptco_sym.graph import Graph, edges_of
 from dptco_sym.schedule import Schedule
@@ -63,7 +63,8 @@ def recheck(const: dict, gains: dict, k_m_bar: np.ndarray) -> dict:
                     for a, b, m in zip(k1.tolist(), k2.tolist(), k_m_bar.tolist())])
     out = {"DC1": iota > 2, "DC2": cstar > 0,
            "DC3": sigma.min() > max(bt, cD * cs / (cstar * dlow)),
-           "DC4": k1s.min() > cs * (cD / (cstar * dlow) + 1) / 2 and bool(np.all(k2s > cD * cs * k_m_bar / (2 * cstar * dlow)))}
+           "DC4": k1s.min() > cs * (cD / (cstar * dlow) + 1) / 2
+           and bool(np.all(k2s > cD * cs * k_m_bar / (2 * cstar * dlow)))}
     kt = min(2 * k1s.min() - cs, 2 * np.min(k2s / k_m_bar), sigma.min())
     out["eq_k"] = (cD / kt) * (cs / (cstar * dlow)) < 1
     out["c_star"] = cstar
@@ -182,7 +183,8 @@ def test_design_on_other_graphs_certifies(tmp_path, graph):
 
 def test_heterogeneous_agents(tmp_path):
     def edit(d):
-        d["model"]["theta_bounds"] = [[[1.0, 2.0], [0.05, 0.2], [0.2, 0.5]]] * 3 + [[[1.0, 3.0], [0.05, 0.3], [0.2, 0.8]]] * 3
+        d["model"]["theta_bounds"] = ([[[1.0, 2.0], [0.05, 0.2], [0.2, 0.5]]] * 3
+                                      + [[[1.0, 3.0], [0.05, 0.3], [0.2, 0.8]]] * 3)
         d["objective"]["s1"] = [1, 1, 1, 2, 2, 2]
     doc = run_json("design", variant(tmp_path, edit), "--json", "--conditions", "paper")
     const = doc["verification"]["constants"]
@@ -222,7 +224,8 @@ def test_z_star_closed_form_matches_ipopt(paper_system):
 
 # ----------------------------------------------------------------- bad input
 @pytest.mark.parametrize("edit, needle", [
-    (lambda d: (d["network"].pop("graph"), d["network"].update(edges=[[0, 1, 1.0], [2, 3, 1.0], [3, 4, 1.0], [4, 5, 1.0]])),
+    (lambda d: (d["network"].pop("graph"),
+                d["network"].update(edges=[[0, 1, 1.0], [2, 3, 1.0], [3, 4, 1.0], [4, 5, 1.0]])),
      "cut off"),
     (lambda d: (d["network"].pop("graph"), d["network"].update(edges=[[0, 1, -1.0]])), "network.edges[0][2]"),
     (lambda d: d["schedule"].update(T=0.0), "schedule.T"),
@@ -235,7 +238,8 @@ def test_bad_inputs_exit_2(tmp_path, edit, needle):
 
 def test_disconnected_graph_names_the_agents(tmp_path):
     path = variant(tmp_path, lambda d: (d["network"].pop("graph"),
-                                        d["network"].update(edges=[[0, 1, 1.0], [1, 2, 1.0], [3, 4, 1.0], [4, 5, 1.0]])))
+                                        d["network"].update(
+                                            edges=[[0, 1, 1.0], [1, 2, 1.0], [3, 4, 1.0], [4, 5, 1.0]])))
     res = run_cli("design", path)
     assert res.returncode == 2 and "[3, 4, 5]" in res.stderr and "Assumption 1" in res.stderr
 
