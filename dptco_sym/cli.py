@@ -63,6 +63,9 @@ def cmd_verify(args) -> int:
 
 
 def cmd_design(args) -> int:
+    if args.certificate == "tight" or args.write_certificate:
+        from .tight import cmd_design_tight
+        return cmd_design_tight(args)
     from .design import DesignSettings, design_gains
     from .verify import format_table, problem_constants
 
@@ -177,6 +180,9 @@ def cmd_batch(args) -> int:
 
 
 def cmd_certify(args) -> int:
+    if args.certificate == "tight":
+        from .tight import cmd_certify_tight
+        return cmd_certify_tight(args)
     from .certify import GAIN_NAMES, certify, write_report
 
     which = tuple(x.strip() for x in args.frontier_gains.split(",") if x.strip())
@@ -220,6 +226,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="minimise max_i of this gain (default k2); 'c' needs --k2-cap")
     d.add_argument("--iota", type=float, help="fix iota (> 2) instead of optimising it")
     d.add_argument("--k2-cap", type=float, help="upper bound on max_i k2 (objective c)")
+    d.add_argument("--certificate", choices=["paper", "tight"], default="paper",
+                   help="design on DC1-DC4 (paper, default) or on the tight LMI certificate")
+    d.add_argument("--write-certificate", metavar="CERT.json", help="store the tight certificate (with tight)")
     d.set_defaults(func=cmd_design)
 
     s = sub.add_parser("simulate", help="closed-loop run")
@@ -266,7 +275,15 @@ def build_parser() -> argparse.ArgumentParser:
     c.add_argument("--frontier-gains", default="c,k1,k2,sigma",
                    help="gains the frontier factor multiplies (default all: c,k1,k2,sigma)")
     c.add_argument("--quiet", action="store_true")
+    c.add_argument("--certificate", choices=["paper", "tight"], default="paper",
+                   help="design the frontier ratio is computed against (default paper)")
     c.set_defaults(func=cmd_certify)
+
+    cc = sub.add_parser("check-certificate", help="re-verify a stored tight certificate")
+    cc.add_argument("scenario")
+    cc.add_argument("certificate", metavar="CERT.json")
+    cc.add_argument("--json", action="store_true")
+    cc.set_defaults(func=lambda a: __import__("dptco_sym.tight", fromlist=["x"]).cmd_check_certificate(a))
     return p
 
 
