@@ -859,17 +859,18 @@ def design_tight(system: NetworkedSystem, margin: float = 0.01, iota: float | No
             best.update(k2=k2, x=np.array(x), res=r)
         return math.log(k2)
 
-    c0 = max(system.gains.c, 3 * iota * bt / lam_slow)
-    x0 = None
-    for mult in (10, 20, 40, 80, 160, 320):
-        k1_0 = mult * c0 * lh_max / 2
-        for fr in (0.3, 0.6):
-            xs = np.array([math.log(c0), math.log(k1_0), 1.0, math.log(fr * k1_0)])
-            if f(xs) < 50:
-                x0 = xs
-                break
-        if x0 is not None:
-            break
+    # start: the best point of a coarse scan (c a multiple of the least c with a U-layer rate)
+    x0, f0 = None, math.inf
+    for cm in (1.5, 3.0):
+        c0 = cm * iota * bt / lam_slow
+        for mult in (10, 20, 40, 80, 160, 320, 640):
+            k1_0 = mult * c0 * lh_max / 2
+            for f1 in (0.6, 0.85):
+                for fr in (0.1, 0.3, 0.6):
+                    xs = np.array([math.log(c0), math.log(k1_0), math.log(f1 / (1 - f1)), math.log(fr * k1_0)])
+                    v = f(xs)
+                    if v < min(f0, 50):
+                        x0, f0 = xs, v
     if x0 is None:
         raise ComputationError("tight design: no feasible starting point found (the joint LMI is infeasible "
                                "for every trial c, k1, alpha_1, alpha_2)")
