@@ -23,12 +23,12 @@ import tomli_w
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from dptco_sym import tight  # noqa: E402
-from dptco_sym.certify import converged  # noqa: E402
-from dptco_sym.errors import ComputationError  # noqa: E402
-from dptco_sym.scenario import load_scenario  # noqa: E402
-from dptco_sym.simulate import SimulationSettings, simulate  # noqa: E402
-from dptco_sym.system import build_system  # noqa: E402
+from dptco_sym import tight
+from dptco_sym.certify import converged
+from dptco_sym.errors import ComputationError
+from dptco_sym.scenario import load_scenario
+from dptco_sym.simulate import SimulationSettings, simulate
+from dptco_sym.system import build_system
 
 
 def graph_scenarios(seed: int = 1) -> dict[str, dict]:

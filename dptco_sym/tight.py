@@ -28,7 +28,7 @@ import json
 import math
 import sys
 import time
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, replace
 from fractions import Fraction
 from pathlib import Path
 
@@ -38,7 +38,8 @@ from .errors import ComputationError, ScenarioError
 from .system import Gains, NetworkedSystem
 
 EPS = np.finfo(float).eps
-EXACT_MAX_N = 12          #: exact rational re-check up to this many agents
+EXACT_MAX_N = 12          #: exact rational re-check (LDL') up to this many agents
+ASSEMBLY_EXACT_MAX_N = 40  #: beyond EXACT_MAX_N: exact assembly, then float eigenvalues, up to this N
 EPS_THETA = 0.5           #: Young weight of sigma theta~' theta (rate sigma (2 - eps_theta) on theta~)
 
 
@@ -79,7 +80,7 @@ def mass_bounds_source(system: NetworkedSystem) -> tuple[np.ndarray, np.ndarray,
     try:
         from . import model_bounds  # type: ignore[attr-defined]
 
-        fn = getattr(model_bounds, "rigorous_mass_bounds")
+        fn = model_bounds.rigorous_mass_bounds
     except (ImportError, AttributeError):
         fn = None
     if fn is not None:
@@ -267,6 +268,26 @@ class SdpResult:
     k2: np.ndarray | None
 
 
+def _solve_clarabel(prob) -> str | None:
+    """Solve with Clarabel; a solver error is retried once (the first solve of a freshly compiled
+    parametrised problem occasionally fails where the same data then solves), then reported."""
+    import warnings
+
+    import cvxpy as cp
+
+    msg = None
+    for _ in range(2):
+        try:
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                prob.solve(solver="CLARABEL", tol_gap_abs=1e-10, tol_gap_rel=1e-10, tol_feas=1e-10,
+                           tol_ktratio=1e-8, max_iter=400)
+            return None
+        except (cp.error.SolverError, ValueError, ArithmeticError) as exc:  # counts as infeasible here
+            msg = f"solver error: {str(exc)[:80]}"
+    return msg
+
+
 def _reduced(data: TightData):
     Q = orthonormal_basis(data.N)
     A0, B0, C0, Ds = _mats(data, False)
@@ -293,7 +314,6 @@ class JointSdp:
         ny = Qb.shape[1]
         self.ny = ny
         nz = 3 * N + ny
-        bt = data.b_tilde
         self.Pr = Pr = cp.Variable((ny, ny), symmetric=True)
         self.a1 = a1 = cp.Variable(N)
         self.tau = tau = cp.Variable(N)
@@ -340,7 +360,7 @@ class JointSdp:
             self.prob = cp.Problem(cp.Minimize(self.t), cons)
 
     def solve(self, c: float, iota: float, k1, alpha1: float, alpha2: float, rho: float,
-              k2=None) -> "SdpResult":
+              k2=None, a2: float = 1.0) -> SdpResult:
         d, N, ny = self.data, self.data.N, self.ny
         k1 = np.broadcast_to(np.asarray(k1, float), (N,)).copy()
         bt = d.b_tilde
@@ -356,20 +376,15 @@ class JointSdp:
         m0 = d.m0
         cst = (self.E2.T @ np.diag(m0) @ G + G.T @ np.diag(m0) @ self.E2) / 2 \
             + (self.E2.T @ self.Wm + self.Wm.T @ self.E2) / 2
-        self.p_const.value = (cst + cst.T) / 2
+        self.p_const.value = a2 * (cst + cst.T) / 2
         for i in range(N):
             gi = G[i]
             self.p_GG[i].value = d.r[i] ** 2 * np.outer(gi, gi)
         if self.fixed_k2:
-            self.k2v.value = np.broadcast_to(np.asarray(k2, float), (N,)).copy()
-        try:
-            import warnings
-
-            with warnings.catch_warnings():
-                warnings.simplefilter("ignore")
-                self.prob.solve(solver="CLARABEL")
-        except Exception as exc:  # a solver failure counts as infeasible at this point
-            return SdpResult(f"solver error: {str(exc)[:80]}", None, None, None)
+            self.k2v.value = a2 * np.broadcast_to(np.asarray(k2, float), (N,)).copy()
+        err = _solve_clarabel(self.prob)
+        if err is not None:
+            return SdpResult(err, None, None, None)
         if self.prob.status not in ("optimal", "optimal_inaccurate") or self.Pr.value is None \
                 or (self.fixed_k2 and not float(self.sm.value) > 0):
             return SdpResult(self.prob.status, None, None, None)
@@ -378,11 +393,11 @@ class JointSdp:
         Pr_v = (self.Pr.value + self.Pr.value.T) / 2
         P_full = self.Qb @ Pr_v @ self.Qb.T + float(np.trace(Pr_v)) / ny * np.outer(u, u)
         P_full = (P_full + P_full.T) / 2
-        k2_out = np.asarray(self.k2v.value, float)
-        prm = TightParams(P_full, np.asarray(self.a1.value, float), 1.0,
+        k2_out = np.asarray(self.k2v.value, float) / a2
+        prm = TightParams(P_full, np.asarray(self.a1.value, float), a2,
                           np.maximum(np.asarray(self.tau.value, float), 0.0),
                           float(alpha1), float(alpha2), float(rho))
-        val = float(self.prob.value) if not self.fixed_k2 else 0.0
+        val = float(self.prob.value) / a2 if not self.fixed_k2 else 0.0
         return SdpResult(self.prob.status, val, prm, k2_out)
 
 
@@ -486,14 +501,9 @@ class ModeSdp:
         self.p_e1coef.value = 2 * (iota * bt - k1) + alpha2
         if self.fixed_k2:
             self.k2v.value = a2 * float(np.max(k2))
-        try:
-            import warnings
-
-            with warnings.catch_warnings():
-                warnings.simplefilter("ignore")
-                self.prob.solve(solver="CLARABEL")
-        except Exception as exc:  # a solver failure counts as infeasible at this point
-            return SdpResult(f"solver error: {str(exc)[:80]}", None, None, None)
+        err = _solve_clarabel(self.prob)
+        if err is not None:
+            return SdpResult(err, None, None, None)
         if self.prob.status not in ("optimal", "optimal_inaccurate") or self.a1.value is None \
                 or (self.fixed_k2 and not float(self.sm.value) > 0):
             return SdpResult(self.prob.status, None, None, None)
@@ -641,6 +651,7 @@ def matrix_inequalities(data: TightData, gains: Gains, prm: TightParams, exact: 
     if exact is None:
         exact = data.N <= EXACT_MAX_N
     ex = lmi_matrices(data, gains, prm, exact=True) if exact else None
+    asm = lmi_matrices(data, gains, prm, exact=True) if (not exact and data.N <= ASSEMBLY_EXACT_MAX_N) else None
     out = []
     for name, M in mats.items():
         M = (M + M.T) / 2
@@ -660,10 +671,26 @@ def matrix_inequalities(data: TightData, gains: Gains, prm: TightParams, exact: 
             if not ok:
                 d["exact_failing_pivot"] = k
             d["holds"] = bool(ok)
+            d["rigorous"] = True
             d["checked_by"] = "exact rational LDL' + NumPy eigenvalues"
+        elif asm is not None:
+            # entries assembled exactly, rounded once: the float matrix is within eps/2 per entry
+            # of the exact one, so 64 n eps ||.||_F bounds all the rounding that follows
+            Mx = np.array(asm[name].tolist(), dtype=float)
+            Mx = (Mx + Mx.T) / 2
+            dx = np.abs(np.diag(Mx))
+            Dx = 1 / np.sqrt(np.where(dx > 0, dx, 1.0))
+            Mxs = Mx * Dx[:, None] * Dx[None, :]
+            lx = float(np.linalg.eigvalsh(Mxs).max())
+            bx = rounding_bound(Mxs)
+            d.update({"exact_assembly_margin": -lx, "exact_assembly_rounding_bound": bx})
+            d["holds"] = bool(-lx > bx)
+            d["rigorous"] = True
+            d["checked_by"] = "exact assembly (rational basis), NumPy eigenvalues, margin > rounding bound"
         else:
             d["holds"] = bool(-lam > bound)
-            d["checked_by"] = "NumPy eigenvalues, margin > rounding bound"
+            d["rigorous"] = False
+            d["checked_by"] = "NumPy eigenvalues of the float assembly, margin > rounding bound (validated)"
         if with_matrix:
             d["matrix"] = M.tolist()
         out.append(d)
@@ -717,7 +744,7 @@ def evaluate(system: NetworkedSystem, gains: Gains, prm: TightParams, data: Tigh
         notes.append("sum_i v^i(t0) != 0: the reachable set psi_1 = 0 of Proposition 1 does not contain "
                      "the initial state, so the certificate does not cover this run")
     all_ok = all(d["holds"] for d in ineq) and data.v0_sum_zero
-    float_rigorous = all(d.get("exact_holds", d.get("float_holds", True)) for d in ineq if "dim" in d)
+    float_rigorous = all(d.get("rigorous", True) for d in ineq if "dim" in d)
     if not all_ok:
         verdict = "fails"
     elif data.k_m_rigorous and float_rigorous:
@@ -826,7 +853,7 @@ def design_tight(system: NetworkedSystem, margin: float = 0.01, iota: float | No
     t0 = time.perf_counter()
     data = tight_data(system)
     if iota is None:
-        iota = system.gains.iota if system.gains.iota > 2 * (1 + margin) else 2 * (1 + margin)
+        iota = max(2 * (1 + margin), system.gains.iota)
     rho = 1 / (1 + margin)
     sdp = make_sdp(data, fixed_k2=False)
     _, Ar, _, _, _ = _reduced(data)
@@ -889,9 +916,8 @@ def design_tight(system: NetworkedSystem, margin: float = 0.01, iota: float | No
     Pn = max(1.0, float(np.linalg.norm(best["res"].params.P)))
     fsdp = make_sdp(data, fixed_k2=True, s=1e-3)
     cert = None
-    for f in ((300.0, 3000.0, 30.0, 30000.0) if isinstance(fsdp, ModeSdp) else (Pn,)):
-        r = fsdp.solve(c, iota, gains.k1, al1, al2, rho, gains.k2, a2=f / Pn) if isinstance(fsdp, ModeSdp) \
-            else fsdp.solve(c, iota, gains.k1, al1, al2, rho, gains.k2)
+    for f in (300.0, 3000.0, 30.0, 30000.0):
+        r = fsdp.solve(c, iota, gains.k1, al1, al2, rho, gains.k2, a2=f / Pn)
         if r.params is None:
             continue
         cand = evaluate(system, gains, tighten_rho(data, gains, r.params), data, with_matrix=True)
@@ -1064,7 +1090,7 @@ def cmd_design_tight(args) -> int:
         print(f"  c      = {g.c:.10g}   (c*_P = alpha_1 = {result.certificate.constants['c_star']:.6g})")
         print(f"  iota   = {g.iota:.10g}")
         for name, arr in (("k1", g.k1), ("k2", g.k2), ("sigma", g.sigma)):
-            print(f"  {name:<6} = {', '.join(sorted(set(f'{x:.10g}' for x in arr)))}")
+            print(f"  {name:<6} = {', '.join(sorted({f'{x:.10g}' for x in arr}))}")
         print(f"  search: {result.search['evaluations']} SDPs ({result.search['sdp']}), "
               f"{result.search['wall_s']:.1f} s")
         print()

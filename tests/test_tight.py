@@ -13,7 +13,6 @@ import casadi as ca
 import numpy as np
 import pytest
 import tomli_w
-
 from conftest import PAPER, run_cli
 
 from dptco_sym import tight
@@ -73,13 +72,19 @@ def test_exact_negative_definite_agrees_with_eigenvalues():
 
 
 def test_design_is_validated_and_far_below_the_paper_design(designed):
-    """The tight design holds every inequality; Property 3 comes from sampling here, so the verdict
-    is 'validated', never 'certified'. Its gains are within 10^3 of the paper's simulation gains
-    (the paper-constant design is about 10^17 above them)."""
-    assert "VALIDATED (TIGHT)" in designed["stdout"]
-    assert "CERTIFIED" not in designed["stdout"].upper().replace("NOT CERTIFIED", "")
+    """The tight design holds every inequality. While Property 3 comes from sampling the verdict is
+    'validated', never 'certified'. Its gains are within 10^3 of the paper's simulation gains (the
+    paper-constant design is about 10^17 above them)."""
     doc = designed["doc"]
-    assert doc["verdict"] == "validated (tight)"
+    rigorous = tight.tight_data(designed["system"]).k_m_rigorous
+    assert doc["k_m"]["rigorous"] == rigorous
+    if rigorous:
+        assert doc["verdict"] == "certified (tight)"
+    else:
+        assert "VALIDATED (TIGHT)" in designed["stdout"]
+        assert "CERTIFIED" not in designed["stdout"].upper().replace("NOT CERTIFIED", "")
+        assert doc["verdict"] == "validated (tight)"
+        assert "not a proof" in doc["k_m"]["source"]
     assert doc["constants"]["l1_l2"] < 1
     paper = np.array([1.3, 5.0, 30.0, 4.0])
     g = doc["gains"]
@@ -91,7 +96,7 @@ def test_check_certificate_accepts_the_written_certificate(designed):
     res = run_cli("check-certificate", designed["toml"], designed["cert"], "--json")
     assert res.returncode == 0, res.stderr
     doc = json.loads(res.stdout)
-    assert doc["holds"] and doc["verdict"] == "validated (tight)"
+    assert doc["holds"] and doc["verdict"] in ("validated (tight)", "certified (tight)")
     names = {d["name"]: d for d in doc["inequalities"]}
     for name in ("U_g0", "U_gb", "W", "P_pos"):
         assert names[name]["holds"] and names[name]["exact_holds"]
@@ -176,3 +181,41 @@ def test_tight_frontier_ratio_formula(paper_system):
     r = tight.tight_frontier_ratios(paper_system, g, 0.5)
     assert math.isclose(r["certified_over_frontier_log10"], math.log10(200))
     assert math.isclose(r["ratios_log10"]["c"], math.log10(2))
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("graph", ["path6", "star6", "regular4_26"])
+def test_tight_design_on_other_graphs(graph, tmp_path):
+    """Design, independent re-check and a simulation to T - 1e-9 on other graphs
+    (benchmarks/tight_graphs.py)."""
+    import sys
+
+    from conftest import ROOT
+
+    sys.path.insert(0, str(ROOT / "benchmarks"))
+    if graph == "regular4_26":
+        pytest.importorskip("networkx")
+    from tight_graphs import graph_scenarios, run_one
+
+    row = run_one(graph, graph_scenarios()[graph], tmp_path)
+    assert row["check_holds"], row
+    assert row["l1_l2"] < 1
+    assert row["converged"], row["convergence"]
+    assert row["reached_T_minus"] <= 1.01e-9
+
+
+def test_mode_split_equals_joint_lmi_on_the_cycle(paper_system):
+    """For identical agents on the vertex-transitive C6 the per-mode SDP (uniform weights) and
+    the joint SDP over all agents (per-agent weights) give the same least k2 (to solver accuracy,
+    0.3 % here); the joint
+    solution's parameters pass the full-coordinate check."""
+    data = tight.tight_data(paper_system)
+    args = (2.0, 2.44, 250.0, 0.3, 150.0, 0.99)
+    m = tight.ModeSdp(data, fixed_k2=False).solve(*args)
+    j = tight.JointSdp(data, fixed_k2=False).solve(*args)
+    assert m.params is not None and j.params is not None
+    assert math.isclose(m.value, j.value, rel_tol=1e-2)   # 647.6 vs 645.7: Clarabel accuracy on the mode form
+    g = replace(paper_system.gains, c=2.0, k1=np.full(6, 250.0), k2=np.full(6, 1.01 * j.value),
+                sigma=np.full(6, 150.0))
+    for d in tight.matrix_inequalities(data, g, j.params):
+        assert d["exact_holds"], d["name"]
