@@ -202,6 +202,11 @@ def cmd_certify(args) -> int:
     return 0
 
 
+def cmd_check_certificate(args) -> int:
+    from .tight import cmd_check_certificate as check
+    return check(args)
+
+
 # ------------------------------------------------------------------ parser
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="dptco", description=__doc__.splitlines()[0])
@@ -283,7 +288,7 @@ def build_parser() -> argparse.ArgumentParser:
     cc.add_argument("scenario")
     cc.add_argument("certificate", metavar="CERT.json")
     cc.add_argument("--json", action="store_true")
-    cc.set_defaults(func=lambda a: __import__("dptco_sym.tight", fromlist=["x"]).cmd_check_certificate(a))
+    cc.set_defaults(func=cmd_check_certificate)
     return p
 
 

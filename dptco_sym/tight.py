@@ -269,19 +269,21 @@ class SdpResult:
 
 
 def _solve_clarabel(prob) -> str | None:
-    """Solve with Clarabel; a solver error is retried once (the first solve of a freshly compiled
-    parametrised problem occasionally fails where the same data then solves), then reported."""
+    """Solve with Clarabel (warm-started from the previous solve of the same parametrised problem);
+    on a solver error retry cold (a failed solve must not seed the next one), then with tighter
+    and looser tolerances. The solution is re-checked independently in any case."""
     import warnings
 
     import cvxpy as cp
 
     msg = None
-    for _ in range(2):
+    tight_tol = {"tol_gap_abs": 1e-10, "tol_gap_rel": 1e-10, "tol_feas": 1e-10, "tol_ktratio": 1e-8, "max_iter": 400}
+    loose_tol = {"tol_gap_abs": 1e-7, "tol_gap_rel": 1e-7, "tol_feas": 1e-7, "max_iter": 500}
+    for warm, opts in ((True, {}), (False, {}), (False, tight_tol), (False, loose_tol)):
         try:
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore")
-                prob.solve(solver="CLARABEL", tol_gap_abs=1e-10, tol_gap_rel=1e-10, tol_feas=1e-10,
-                           tol_ktratio=1e-8, max_iter=400)
+                prob.solve(solver="CLARABEL", warm_start=warm, **opts)
             return None
         except (cp.error.SolverError, ValueError, ArithmeticError) as exc:  # counts as infeasible here
             msg = f"solver error: {str(exc)[:80]}"
@@ -360,6 +362,15 @@ class JointSdp:
             self.prob = cp.Problem(cp.Minimize(self.t), cons)
 
     def solve(self, c: float, iota: float, k1, alpha1: float, alpha2: float, rho: float,
+              k2=None, a2: float = 1.0) -> SdpResult:
+        """Solve at these parameters; after a solver error, once more with a_2 scaled by 0.7
+        (the same problem up to the margin s, with different numerics)."""
+        res = self._solve(c, iota, k1, alpha1, alpha2, rho, k2, a2)
+        if res.params is None and res.status.startswith("solver error"):
+            res = self._solve(c, iota, k1, alpha1, alpha2, rho, k2, 0.7 * a2)
+        return res
+
+    def _solve(self, c: float, iota: float, k1, alpha1: float, alpha2: float, rho: float,
               k2=None, a2: float = 1.0) -> SdpResult:
         d, N, ny = self.data, self.data.N, self.ny
         k1 = np.broadcast_to(np.asarray(k1, float), (N,)).copy()
@@ -471,6 +482,15 @@ class ModeSdp:
             self.prob = cp.Problem(cp.Minimize(self.k2v), cons)
 
     def solve(self, c: float, iota: float, k1, alpha1: float, alpha2: float, rho: float,
+              k2=None, a2: float = 1.0) -> SdpResult:
+        """Solve at these parameters; after a solver error, once more with a_2 scaled by 0.7
+        (the same problem up to the margin s, with different numerics)."""
+        res = self._solve(c, iota, k1, alpha1, alpha2, rho, k2, a2)
+        if res.params is None and res.status.startswith("solver error"):
+            res = self._solve(c, iota, k1, alpha1, alpha2, rho, k2, 0.7 * a2)
+        return res
+
+    def _solve(self, c: float, iota: float, k1, alpha1: float, alpha2: float, rho: float,
               k2=None, a2: float = 1.0) -> SdpResult:
         d, N = self.data, self.data.N
         k1 = float(np.max(k1))
@@ -771,49 +791,81 @@ def tighten_rho(data: TightData, gains: Gains, prm: TightParams) -> TightParams:
 
 
 def certificate_for_gains(system: NetworkedSystem, gains: Gains, data: TightData | None = None,
-                          alpha_start: tuple[float, float] | None = None, evals: int = 60) -> TightCertificate:
-    """The tight certificate of given gains: search (alpha_1, alpha_2) for the smallest rho with
-    the joint LMI feasible (bisection on rho for each pair; Nelder-Mead on the pair)."""
+                          evals: int = 40) -> TightCertificate:
+    """A tight certificate for given uniform gains (the user's own): for each (alpha_1, alpha_2)
+    the least rho with k2_min(rho) <= min_i k2^i (bisection; k2_min is the minimising SDP, which
+    is monotone in rho), Nelder-Mead on the pair, then the final certificate as in the design."""
     from scipy.optimize import minimize
 
     data = data or tight_data(system)
-    sdp = make_sdp(data, fixed_k2=True)
+    if not (np.all(gains.k1 == gains.k1[0]) and np.all(gains.k2 == gains.k2[0])):
+        raise ComputationError("the tight certificate for given gains needs uniform k1 and k2")
+    sdp = make_sdp(data, fixed_k2=False)
     amax = alpha1_max(data, gains.c, gains.iota)
     sig_cap = float(np.min(gains.sigma)) * (2 - EPS_THETA)
     if amax <= 0:
         raise ComputationError(f"no U-layer rate: c = {gains.c:.6g} is too small for iota b~ = "
                                f"{gains.iota * data.b_tilde:.6g} (alpha_1 max {amax:.4g} <= 0)")
-    cache = {}
+    k2 = float(np.min(gains.k2))
+    found = {}
+
+    def ok(a1, a2, rho):
+        r = sdp.solve(gains.c, gains.iota, gains.k1, a1, a2, rho)
+        return r if (r.params is not None and r.value <= k2) else None
 
     def best_rho(x):
-        f1 = 1 / (1 + math.exp(-x[0]))
-        f2 = 1 / (1 + math.exp(-x[1]))
+        f1, f2 = 1 / (1 + math.exp(-x[0])), 1 / (1 + math.exp(-x[1]))
         a1, a2 = f1 * amax, f2 * sig_cap
-        lo, hi = 0.0, 0.999
-        r = sdp.solve(gains.c, gains.iota, gains.k1, a1, a2, hi, gains.k2)
-        if r.params is None:
-            return 1.0 + (1 - f2), None
-        best = r
-        for _ in range(14):
+        hi = 0.999
+        r0 = sdp.solve(gains.c, gains.iota, gains.k1, a1, a2, hi)
+        if r0.params is None:
+            return 10.0
+        if r0.value > k2:          # infeasible: a smooth measure of how far (k2 needed / k2 given)
+            return 1.0 + math.log(r0.value / k2)
+        r, lo = r0, 0.0
+        for _ in range(12):
             mid = (lo + hi) / 2
-            r = sdp.solve(gains.c, gains.iota, gains.k1, a1, a2, mid, gains.k2)
-            if r.params is not None:
-                hi, best = mid, r
+            rm = ok(a1, a2, mid)
+            if rm is not None:
+                hi, r = mid, rm
             else:
                 lo = mid
-        cache[tuple(x)] = best
-        return hi, best
+        if hi < found.get("rho", math.inf):
+            found.update(rho=hi, a1=a1, a2=a2, res=r)
+        return hi
 
-    x0 = [1.0, 1.0] if alpha_start is None else [math.log(alpha_start[0] / amax / (1 - alpha_start[0] / amax)),
-                                                    math.log(alpha_start[1] / sig_cap / (1 - alpha_start[1] / sig_cap))]
-    res = minimize(lambda x: best_rho(x)[0], x0, method="Nelder-Mead",
-                   options={"maxfev": evals, "xatol": 1e-2, "fatol": 1e-4})
-    _, best = best_rho(res.x)
-    if best is None or best.params is None:
-        raise ComputationError("no tight certificate found for these gains: the joint LMI is infeasible for "
-                               "every (alpha_1, alpha_2) tried with l1 l2 < 1")
-    prm = tighten_rho(data, gains, best.params)
-    return evaluate(system, gains, prm, data, with_matrix=True)
+    # start: the best point of a coarse grid of rate fractions (a cheap measure: k2 needed at rho ~ 1)
+    grid = [(f1, f2) for f1 in (0.5, 0.8, 0.95) for f2 in (0.3, 0.6, 0.9, 0.98)]
+
+    def measure(f1, f2):
+        r0 = sdp.solve(gains.c, gains.iota, gains.k1, f1 * amax, f2 * sig_cap, 0.999)
+        return math.inf if r0.params is None else r0.value / k2
+
+    f1, f2 = min(grid, key=lambda p: measure(*p))
+    x0 = [math.log(f1 / (1 - f1)), math.log(f2 / (1 - f2))]
+    minimize(best_rho, x0, method="Nelder-Mead", options={"maxfev": evals, "xatol": 1e-2, "fatol": 1e-4,
+                                                          "initial_simplex": np.array(x0) + np.array(
+                                                              [[0, 0], [0.4, 0], [0, 0.4]])})
+    if "res" not in found:
+        raise ComputationError("no tight certificate found for these gains: the joint LMI is infeasible with "
+                               "l1 l2 < 1 for every (alpha_1, alpha_2) tried")
+    return _final_certificate(system, data, gains, found["a1"], found["a2"], found["rho"], found["res"])
+
+
+def _final_certificate(system, data, gains, al1, al2, rho, res: SdpResult) -> TightCertificate:
+    """The certificate of final gains at fixed rates: the largest margin (up to 1e-3), with a_2
+    chosen so that P is of order 1e2..1e4 (better conditioned), then rho tightened; falls back
+    to the minimising solution ``res`` if no candidate passes the re-check."""
+    Pn = max(1.0, float(np.linalg.norm(res.params.P)))
+    fsdp = make_sdp(data, fixed_k2=True, s=1e-3)
+    for f in (300.0, 3000.0, 30.0, 30000.0):
+        r = fsdp.solve(gains.c, gains.iota, gains.k1, al1, al2, rho, gains.k2, a2=f / Pn)
+        if r.params is None:
+            continue
+        cand = evaluate(system, gains, tighten_rho(data, gains, r.params), data, with_matrix=True)
+        if cand.holds:
+            return cand
+    return evaluate(system, gains, tighten_rho(data, gains, res.params), data, with_matrix=True)
 
 
 def alpha1_max(data: TightData, c: float, iota: float) -> float:
@@ -911,21 +963,7 @@ def design_tight(system: NetworkedSystem, margin: float = 0.01, iota: float | No
     sigma = max(bt, al2 / (2 - EPS_THETA)) * (1 + margin)
     N = data.N
     gains = Gains(c, iota, np.full(N, k1), np.full(N, k2), np.full(N, sigma))
-    # the certificate of the final (rounded-up) gains: same rates, the largest margin (up to 1e-3)
-    # with a_2 chosen so that P is of order 1e2..1e4 (the SDP is better conditioned there)
-    Pn = max(1.0, float(np.linalg.norm(best["res"].params.P)))
-    fsdp = make_sdp(data, fixed_k2=True, s=1e-3)
-    cert = None
-    for f in (300.0, 3000.0, 30.0, 30000.0):
-        r = fsdp.solve(c, iota, gains.k1, al1, al2, rho, gains.k2, a2=f / Pn)
-        if r.params is None:
-            continue
-        cand = evaluate(system, gains, tighten_rho(data, gains, r.params), data, with_matrix=True)
-        if cand.holds:
-            cert = cand
-            break
-    if cert is None:
-        cert = evaluate(system, gains, tighten_rho(data, gains, best["res"].params), data, with_matrix=True)
+    cert = _final_certificate(system, data, gains, al1, al2, rho, best["res"])
     search = {"method": "Nelder-Mead over (log c, log k1, alpha_1 / alpha_1max, log alpha_2); one SDP "
                         "(cvxpy + Clarabel) per point gives the least k2",
               "sdp": type(sdp).__name__, "evaluations": n_eval[0], "k2_min": best["k2"], "margin": margin,
@@ -1115,6 +1153,11 @@ def cmd_certify_tight(args, system=None) -> int:
     report = certify(system, frontier_gains=which, progress=not args.quiet and not args.json)
     td = design_tight(system)
     report.design = {"certificate": "tight", **td.to_dict()}
+    try:
+        own = certificate_for_gains(system, system.gains)
+        report.design["scenario_gains"] = {"verdict": own.verdict, "l1_l2": own.constants["l1_l2"]}
+    except ComputationError as exc:
+        report.design["scenario_gains"] = {"verdict": "no tight certificate", "reason": exc.reason}
     fr = report.frontier
     fr.update(tight_frontier_ratios(system, td.gains, fr.get("scale"), which))
     if args.out:
@@ -1124,6 +1167,9 @@ def cmd_certify_tight(args, system=None) -> int:
     else:
         print(report.summary_text())
         print(f"tight design: {td.certificate.verdict}; l1 l2 = {td.certificate.constants['l1_l2']:.4g}")
+        sg = report.design["scenario_gains"]
+        print(f"scenario gains on the tight certificate: {sg['verdict']}"
+              + (f", l1 l2 = {sg['l1_l2']:.4g}" if "l1_l2" in sg else f" ({sg['reason']})"))
         if args.out:
             print(f"report written to {Path(args.out) / 'report.md'}")
     return 0

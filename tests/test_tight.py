@@ -219,3 +219,20 @@ def test_mode_split_equals_joint_lmi_on_the_cycle(paper_system):
                 sigma=np.full(6, 150.0))
     for d in tight.matrix_inequalities(data, g, j.params):
         assert d["exact_holds"], d["name"]
+
+
+def test_certificate_for_given_gains(designed, paper_system):
+    """The user's own gains: the designed gains with k2 doubled and sigma x 1.5 get a certificate
+    with l1 l2 < 1; the paper's simulation gains get none. Independent reason: the W form's
+    diagonal entry on e~_s1^i is 2 a_1 (iota b~ - k1 + c (d_i + h_i)) + (positive terms), positive
+    when k1 = 5 < iota b~ + c (d_i + h_i) = 0.244 + 1.3 * 6, so no weights make it negative."""
+    from dptco_sym.errors import ComputationError
+
+    system = designed["system"]
+    g = replace(system.gains, k2=2 * system.gains.k2, sigma=1.5 * system.gains.sigma)
+    cert = tight.certificate_for_gains(system, g, evals=30)
+    assert cert.holds and cert.constants["l1_l2"] < 1
+    gp = paper_system.gains
+    assert gp.k1[0] < gp.iota * paper_system.schedule.b_tilde + gp.c * (2 + 4)
+    with pytest.raises(ComputationError):
+        tight.certificate_for_gains(paper_system, gp, evals=10)
