@@ -640,12 +640,12 @@ def constants_of(data: TightData, gains: Gains, prm: TightParams) -> dict:
 
 
 def scalar_inequalities(data: TightData, gains: Gains, prm: TightParams) -> list[dict]:
-    """The scalar conditions: DC1, sigma >= b~ (Lemma 2), the theta~ rate, eq:k, eq:O_s, weights."""
+    """The scalar conditions: DC1, sigma >= b~ (lem:PT-Mapping, eq:dot_hat_theta^i), the theta~ rate, eq:k, eq:O_s, weights."""
     kappa = prm.kappa
     l12 = kappa / (prm.alpha1 * prm.alpha2) if prm.alpha1 > 0 and prm.alpha2 > 0 else math.inf
     rows = [
         ("DC1", "iota > 2", gains.iota - 2.0),
-        ("sigma_ge_b_tilde", "min_i sigma^i >= b~ (Lemma 2)", float(np.min(gains.sigma)) - data.b_tilde),
+        ("sigma_ge_b_tilde", "min_i sigma^i >= b~ (lem:PT-Mapping, eq:dot_hat_theta^i)", float(np.min(gains.sigma)) - data.b_tilde),
         ("theta_rate", "min_i sigma^i (2 - eps_theta) >= alpha_2 (rate of the theta~ part of W')",
          float(np.min(gains.sigma)) * (2 - prm.eps_theta) - prm.alpha2),
         ("eq_k", "l1 l2 = kappa / (alpha_1 alpha_2) < 1 (small gain)", 1.0 - l12),
