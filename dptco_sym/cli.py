@@ -78,6 +78,9 @@ def cmd_verify(args) -> int:
 
 
 def cmd_design(args) -> int:
+    if args.certificate == "tight" or args.write_certificate:
+        from .tight import cmd_design_tight
+        return cmd_design_tight(args)
     from .design import DesignSettings, design_gains
     from .verify import format_table, problem_constants
 
@@ -225,6 +228,9 @@ def cmd_batch(args) -> int:
 
 
 def cmd_certify(args) -> int:
+    if args.certificate == "tight":
+        from .tight import cmd_certify_tight
+        return cmd_certify_tight(args)
     from .certify import GAIN_NAMES, certify, write_report
 
     which = tuple(x.strip() for x in args.frontier_gains.split(",") if x.strip())
@@ -258,6 +264,11 @@ def cmd_certify(args) -> int:
         if args.out:
             print(f"report written to {Path(args.out) / 'report.md'}")
     return EXIT_NOT_CERTIFIED if args.strict and not report.certified else 0
+
+
+def cmd_check_certificate(args) -> int:
+    from .tight import cmd_check_certificate as check
+    return check(args)
 
 
 # ------------------------------------------------------------------ parser
@@ -329,6 +340,10 @@ def build_parser() -> argparse.ArgumentParser:
     d.add_argument("--k2-cap", type=float, help="upper bound on max_i k2 (default: none; required with --objective c)")
     d.add_argument("--conditions", choices=["corrected", "paper"], default="corrected",
                    help="design on the corrected DC1-DC4 (sound) or on the ones printed in the paper")
+    d.add_argument("--certificate", choices=["paper", "tight"], default="paper",
+                   help="design on DC1-DC4 in closed form (paper) or on the tight LMI certificate (tight)")
+    d.add_argument("--write-certificate", metavar="CERT.json",
+                   help="store the tight certificate (with --certificate tight; default: not stored)")
     d.set_defaults(func=cmd_design)
 
     s = _parser(sub, "simulate", "closed-loop run",
@@ -394,8 +409,19 @@ def build_parser() -> argparse.ArgumentParser:
                    help="comma-separated gains the frontier factor multiplies")
     c.add_argument("--strict", action="store_true",
                    help="exit 3 when the scenario's gains are not certified (default: exit 0 with either verdict)")
+    c.add_argument("--certificate", choices=["paper", "tight"], default="paper",
+                   help="the design the frontier ratio is computed against: on DC1-DC4 (paper) or tight")
     _quiet_arg(c)
     c.set_defaults(func=cmd_certify)
+
+    cc = _parser(sub, "check-certificate", "re-verify a stored tight certificate",
+                 "Re-verify every inequality of a tight certificate for the scenario's gains with the checker's "
+                 "own eigenvalue (or exact rational) computations, not trusting the SDP solver. Exit 0 if all "
+                 "hold, 1 naming a failing one and its margin, 2 on bad input.")
+    _scenario_arg(cc)
+    cc.add_argument("certificate", metavar="CERT.json", help="the certificate written by design --write-certificate")
+    cc.add_argument("--json", action="store_true", help=JSON_HELP)
+    cc.set_defaults(func=cmd_check_certificate)
     return p
 
 
