@@ -74,20 +74,17 @@ class TightData:
 def mass_bounds_source(system: NetworkedSystem) -> tuple[np.ndarray, np.ndarray, str, bool]:
     """Property 3 bounds used by the certificate, where they come from and whether they are proved.
 
-    A module ``model_bounds`` with ``rigorous_mass_bounds(system)`` returning (k_low, k_bar) is
-    used when present (interval arithmetic); otherwise the verifier's search (vertices of the
-    parameter box, exact, and sampled + refined coordinates, not a proof)."""
-    try:
-        from . import model_bounds  # type: ignore[attr-defined]
+    The proven enclosures of the model layer (interval arithmetic over the coordinates, exact at
+    the parameter-box vertices) where every agent has a rigorous, positive one; otherwise the
+    attained values of the bound search (sampled and refined coordinates: not a proof)."""
+    from .constants import _proven_or_none
 
-        fn = model_bounds.rigorous_mass_bounds
-    except (ImportError, AttributeError):
-        fn = None
-    if fn is not None:
-        lo, hi = fn(system)
-        return np.asarray(lo, float), np.asarray(hi, float), "model_bounds.rigorous_mass_bounds", True
+    bounds = system.mass_bounds()
+    lo, hi = _proven_or_none(bounds, "k_m_low_proven"), _proven_or_none(bounds, "k_m_bar_proven")
+    if lo is not None and hi is not None:
+        return lo, hi, "model_bounds.mass_bounds, proven enclosure (interval arithmetic)", True
     return (np.asarray(system.k_m_low, float), np.asarray(system.k_m_bar, float),
-            "model.mass_bounds (theta-box vertices exact, coordinates sampled and refined: not a proof)", False)
+            "model_bounds.mass_bounds (theta-box vertices exact, coordinates sampled and refined: not a proof)", False)
 
 
 def tight_data(system: NetworkedSystem) -> TightData:
