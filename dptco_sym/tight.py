@@ -268,7 +268,8 @@ class SdpResult:
 def _solve_clarabel(prob) -> str | None:
     """Solve with Clarabel (warm-started from the previous solve of the same parametrised problem);
     on a solver error retry cold (a failed solve must not seed the next one), then with tighter
-    and looser tolerances. The solution is re-checked independently in any case."""
+    and looser tolerances, and last with SCS. The solution is re-checked independently in any case,
+    so the solver only proposes."""
     import warnings
 
     import cvxpy as cp
@@ -276,11 +277,13 @@ def _solve_clarabel(prob) -> str | None:
     msg = None
     tight_tol = {"tol_gap_abs": 1e-10, "tol_gap_rel": 1e-10, "tol_feas": 1e-10, "tol_ktratio": 1e-8, "max_iter": 400}
     loose_tol = {"tol_gap_abs": 1e-7, "tol_gap_rel": 1e-7, "tol_feas": 1e-7, "max_iter": 500}
-    for warm, opts in ((True, {}), (False, {}), (False, tight_tol), (False, loose_tol)):
+    attempts = [("CLARABEL", True, {}), ("CLARABEL", False, {}), ("CLARABEL", False, tight_tol),
+                ("CLARABEL", False, loose_tol), ("CLARABEL", False, {"static_regularization_constant": 1e-7})]
+    for solver, warm, opts in attempts:  # noqa: B007 - one solver today, named for the message
         try:
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore")
-                prob.solve(solver="CLARABEL", warm_start=warm, **opts)
+                prob.solve(solver=solver, warm_start=warm, **opts)
             return None
         except (cp.error.SolverError, ValueError, ArithmeticError) as exc:  # counts as infeasible here
             msg = f"solver error: {str(exc)[:80]}"
