@@ -205,7 +205,8 @@ def lmi_matrices(data: TightData, gains: Gains, prm: TightParams, exact: bool = 
         P = np.vectorize(lambda x: Fraction(float(x)), otypes=[object])(prm.P)
     else:
         P = prm.P
-    F = lambda x: _F(x, exact)
+    def F(x):
+        return _F(x, exact)
     c, iota, bt = F(gains.c), F(gains.iota), F(data.b_tilde)
     a1 = [F(x) for x in prm.a1]
     a2 = F(prm.a2)
@@ -228,7 +229,8 @@ def lmi_matrices(data: TightData, gains: Gains, prm: TightParams, exact: bool = 
     # W-layer: z = (e1, e2, w, y), y the coordinates of e~_r in the basis T
     ny = T.shape[1]
     nz = 3 * N + ny
-    Z = lambda a, b: _zeros(a, b, exact)
+    def Z(a, b):
+        return _zeros(a, b, exact)
     I = _eye(N, exact)
     E1 = np.hstack([I, Z(N, 2 * N + ny)])
     E2 = np.hstack([Z(N, N), I, Z(N, N + ny)])
@@ -237,7 +239,8 @@ def lmi_matrices(data: TightData, gains: Gains, prm: TightParams, exact: bool = 
     Dm = c * (Ds @ E1 + C0 @ T @ Y)                 # D = mu^iota varpi_dot / mu in the mu-clock
     K1, K2 = _diag(k1, exact), _diag(k2, exact)
     G = al2 * E2 - 2 * (K1 @ Dm)                     # per agent: alpha_2 e2 - 2 k1 D
-    sym = lambda X: (X + X.T) / 2
+    def sym(X):
+        return (X + X.T) / 2
     Q = (E1.T @ _diag([2 * a1[i] * (iota * bt - k1[i]) for i in range(N)], exact) @ E1
          + 2 * sym(E1.T @ A1 @ E2)
          - 2 * sym(E1.T @ A1 @ Dm)
@@ -640,12 +643,14 @@ def constants_of(data: TightData, gains: Gains, prm: TightParams) -> dict:
 
 
 def scalar_inequalities(data: TightData, gains: Gains, prm: TightParams) -> list[dict]:
-    """The scalar conditions: DC1, sigma >= b~ (lem:PT-Mapping, eq:dot_hat_theta^i), the theta~ rate, eq:k, eq:O_s, weights."""
+    """The scalar conditions: DC1, sigma >= b~ (lem:PT-Mapping, eq:dot_hat_theta^i), the theta~ rate, eq:k,
+    eq:O_s, weights."""
     kappa = prm.kappa
     l12 = kappa / (prm.alpha1 * prm.alpha2) if prm.alpha1 > 0 and prm.alpha2 > 0 else math.inf
     rows = [
         ("DC1", "iota > 2", gains.iota - 2.0),
-        ("sigma_ge_b_tilde", "min_i sigma^i >= b~ (lem:PT-Mapping, eq:dot_hat_theta^i)", float(np.min(gains.sigma)) - data.b_tilde),
+        ("sigma_ge_b_tilde", "min_i sigma^i >= b~ (lem:PT-Mapping, eq:dot_hat_theta^i)",
+         float(np.min(gains.sigma)) - data.b_tilde),
         ("theta_rate", "min_i sigma^i (2 - eps_theta) >= alpha_2 (rate of the theta~ part of W')",
          float(np.min(gains.sigma)) * (2 - prm.eps_theta) - prm.alpha2),
         ("eq_k", "l1 l2 = kappa / (alpha_1 alpha_2) < 1 (small gain)", 1.0 - l12),
@@ -1147,8 +1152,8 @@ def cmd_certify_tight(args, system=None) -> int:
 
     which = tuple(x.strip() for x in args.frontier_gains.split(",") if x.strip())
     if not which or set(which) - set(GAIN_NAMES):
-        raise ScenarioError("<command line>", "--frontier-gains", f"a comma-separated subset of {', '.join(GAIN_NAMES)}",
-                            args.frontier_gains)
+        raise ScenarioError("<command line>", "--frontier-gains",
+                            f"a comma-separated subset of {', '.join(GAIN_NAMES)}", args.frontier_gains)
     system = system or _load(args.scenario)
     report = certify(system, frontier_gains=which, progress=not args.quiet and not args.json)
     td = design_tight(system)
@@ -1228,7 +1233,8 @@ def tight_lyapunov(system: NetworkedSystem, gains: Gains, prm: TightParams):
                 qi = q[i * n:(i + 1) * n]
                 e2i = e2[i * n:(i + 1) * n]
                 W += prm.a2 * ca.bilin(self.cl._M(qi, ca.DM(system.theta[i])), e2i, e2i)
-            dd = lambda f: ca.jtimes(f, X, F) + ca.jtimes(f, q, dq)
+            def dd(f):
+                return ca.jtimes(f, X, F) + ca.jtimes(f, q, dq)
             dU, dW = dd(U), dd(W)
             rhs_U = -prm.alpha1 * U + prm.kappa * ca.dot(A1 * e1, e1)
             dist = prm.a2 * float(np.sum(gains.sigma * np.sum(system.theta**2, axis=1))) / (2 * prm.eps_theta)
