@@ -1155,16 +1155,14 @@ def cmd_certify_tight(args, system=None) -> int:
         raise ScenarioError("<command line>", "--frontier-gains",
                             f"a comma-separated subset of {', '.join(GAIN_NAMES)}", args.frontier_gains)
     system = system or _load(args.scenario)
-    report = certify(system, frontier_gains=which, progress=not args.quiet and not args.json)
     td = design_tight(system)
+    report = certify(system, frontier_gains=which, progress=not args.quiet and not args.json, designed=td.gains)
     report.design = {"certificate": "tight", **td.to_dict()}
     try:
         own = certificate_for_gains(system, system.gains)
         report.design["scenario_gains"] = {"verdict": own.verdict, "l1_l2": own.constants["l1_l2"]}
     except ComputationError as exc:
         report.design["scenario_gains"] = {"verdict": "no tight certificate", "reason": exc.reason}
-    fr = report.frontier
-    fr.update(tight_frontier_ratios(system, td.gains, fr.get("scale"), which))
     if args.out:
         write_report(report, system, Path(args.out))
     if args.json:
@@ -1178,19 +1176,6 @@ def cmd_certify_tight(args, system=None) -> int:
         if args.out:
             print(f"report written to {Path(args.out) / 'report.md'}")
     return 0
-
-
-def tight_frontier_ratios(system: NetworkedSystem, gains: Gains, scale: float | None,
-                          which=("c", "k1", "k2", "sigma")) -> dict:
-    """log10 of designed / frontier gains for each of c, k1, k2, sigma, and their maximum
-    (certify's ``certified_over_frontier_log10``) with the frontier at ``scale`` times the scenario's gains."""
-    if scale is None:
-        return {"certified_over_frontier_log10": None}
-    fg = system.gains.scaled(scale, tuple(which))
-    ratios = {"c": gains.c / fg.c, "k1": float(np.max(gains.k1 / fg.k1)), "k2": float(np.max(gains.k2 / fg.k2)),
-              "sigma": float(np.max(gains.sigma / fg.sigma))}
-    r = {k: math.log10(v) for k, v in ratios.items()}
-    return {"ratios_log10": r, "certified_over_frontier_log10": max(r.values()), "design_certificate": "tight"}
 
 
 # --------------------------------------------------------------- falsifier

@@ -175,12 +175,14 @@ def test_designed_gains_converge_at_T(designed):
     assert res.summary()["closest_to_T"] <= 1.01e-9
 
 
-def test_tight_frontier_ratio_formula(paper_system):
+def test_frontier_ratio_formula(paper_system):
     """certified_over_frontier_log10 for given gains: max over c, k1, k2, sigma of log10(ours / frontier)."""
+    from dptco_sym.frontier import Frontier, designed_over_frontier
+
     g = replace(paper_system.gains, k1=paper_system.gains.k1 * 100)
-    r = tight.tight_frontier_ratios(paper_system, g, 0.5)
-    assert math.isclose(r["certified_over_frontier_log10"], math.log10(200))
-    assert math.isclose(r["ratios_log10"]["c"], math.log10(2))
+    r = designed_over_frontier(g, paper_system.gains, Frontier(0.5))
+    assert math.isclose(r.certified_over_frontier_log10, math.log10(200))
+    assert math.isclose(r.ratios_log10["c"], math.log10(2))
 
 
 @pytest.mark.slow
