@@ -1138,6 +1138,11 @@ def cmd_design_tight(args) -> int:
               f"{result.search['wall_s']:.1f} s")
         print()
         print(format_check(result.certificate))
+        from .verify import verdict_lines, verify
+
+        print("the same gains under the closed-form DC1-DC4 (docs/certificate.md):")
+        for line in verdict_lines(verify(system, g)):
+            print(f"  {line}")
         if args.write:
             print(f"\nwrote {args.write}")
         if getattr(args, "write_certificate", None):
