@@ -656,13 +656,14 @@ def scalar_inequalities(data: TightData, gains: Gains, prm: TightParams) -> list
         ("eq_k", "l1 l2 = kappa / (alpha_1 alpha_2) < 1 (small gain)", 1.0 - l12),
         ("eq_O_s", "min(alpha_1, alpha_2) > 0 (O-condition: sup 2 s / min(alpha_1 s, alpha_2 s) finite)",
          min(prm.alpha1, prm.alpha2)),
-        ("weights", "a_1 > 0, a_2 > 0, tau >= 0, 0 < eps_theta < 2",
-         min(float(prm.a1.min()), prm.a2, float(prm.tau.min()) + 1.0, prm.eps_theta, 2 - prm.eps_theta)),
+        ("weights", "a_1 > 0, a_2 > 0, 0 < eps_theta < 2",
+         min(float(prm.a1.min()), prm.a2, prm.eps_theta, 2 - prm.eps_theta)),
+        ("tau_nonneg", "tau >= 0 (S-procedure multipliers)", float(prm.tau.min())),
         ("k_m_low_pos", "k_mlow > 0 (Property 3; W' is positive definite)", float(data.k_m_low.min())),
     ]
     out = []
     for name, rule, margin in rows:
-        strict = name not in ("sigma_ge_b_tilde", "theta_rate")
+        strict = name not in ("sigma_ge_b_tilde", "theta_rate", "tau_nonneg")
         ok = margin > 0 if strict else margin >= 0
         out.append({"name": name, "rule": rule, "value": float(margin), "margin": float(margin), "holds": bool(ok)})
     return out
@@ -700,7 +701,8 @@ def matrix_inequalities(data: TightData, gains: Gains, prm: TightParams, exact: 
             d["checked_by"] = "exact rational LDL' + NumPy eigenvalues"
         elif asm is not None:
             # entries assembled exactly, rounded once: the float matrix is within eps/2 per entry
-            # of the exact one, so 64 n eps ||.||_F bounds all the rounding that follows
+            # of the exact one; 64 n eps ||.||_F bounds the rounding of a backward-stable symmetric
+            # eigensolver in practice, but LAPACK proves no such constant: validated, not certified
             Mx = np.array(asm[name].tolist(), dtype=float)
             Mx = (Mx + Mx.T) / 2
             dx = np.abs(np.diag(Mx))
@@ -710,8 +712,9 @@ def matrix_inequalities(data: TightData, gains: Gains, prm: TightParams, exact: 
             bx = rounding_bound(Mxs)
             d.update({"exact_assembly_margin": -lx, "exact_assembly_rounding_bound": bx})
             d["holds"] = bool(-lx > bx)
-            d["rigorous"] = True
-            d["checked_by"] = "exact assembly (rational basis), NumPy eigenvalues, margin > rounding bound"
+            d["rigorous"] = False
+            d["checked_by"] = ("exact assembly (rational basis), NumPy eigenvalues, margin > rounding bound "
+                               "(validated: the eigensolver's error constant is not proven)")
         else:
             d["holds"] = bool(-lam > bound)
             d["rigorous"] = False
