@@ -688,7 +688,9 @@ def write_markdown(results: dict) -> None:
                   "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
             for row in r[key]["rows"]:
                 if row.get("integrate_s") is None:
-                    L.append(f"| {row['N']} | crashed: {row.get('failure')} |||||||||||| ")
+                    L.append(f"| {row['N']} | {row.get('states', '-')} | - | - | - | "
+                             f"{row.get('build_s', float('nan')):.1f} | - | - | - | - | - | - | - | - | "
+                             f"not completed: {row.get('failure')} |")
                     continue
                 outcome = "ok" if not row["failure"] else row["failure"].split(":")[0]
                 err = "-" if row["error_at_T"] is None else f"{row['error_at_T']:.1e}"
