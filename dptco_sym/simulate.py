@@ -370,6 +370,18 @@ def _segments(start: float, stop: float, breakpoints, n_segments: int, geometric
     return np.array(out)
 
 
+def _stop_on_interrupt(exc: BaseException, out_abscissae: list, out_x: list, stats: dict, where: str) -> str:
+    """SIGINT/SIGTERM inside an integration loop: keep the whole points done (an output of the
+    interrupted step is dropped), record the signal, return the failure text; re-raise anything else."""
+    intr = as_interrupt(exc)
+    if intr is None:
+        raise exc
+    k = min(len(out_abscissae), len(out_x))
+    del out_abscissae[k:], out_x[k:]
+    stats["interrupted"] = intr.signum
+    return f"interrupted by {intr.signal_name} {where}"
+
+
 def _segment_loop(F: ca.Function, x0: np.ndarray, bounds: np.ndarray, K: int, params, where, method: str,
                   settings: SimulationSettings, desc: str, scale=None):
     """Call the normalised-segment integrator ``F`` once per segment [a, b] of ``bounds``.
@@ -414,13 +426,7 @@ def _segment_loop(F: ca.Function, x0: np.ndarray, bounds: np.ndarray, K: int, pa
             if bar:
                 bar.update()
     except (KeyboardInterrupt, SystemError) as exc:
-        intr = as_interrupt(exc)
-        if intr is None:
-            raise
-        k = min(len(out_s), len(out_x))
-        del out_s[k:], out_x[k:]
-        failure = f"interrupted by {intr.signal_name} {where(a, b, x)}"
-        stats["interrupted"] = intr.signum
+        failure = _stop_on_interrupt(exc, out_s, out_x, stats, where(a, b, x))
     if bar:
         bar.close()
     return np.array(out_s), np.array(out_x), stats, failure
@@ -602,13 +608,8 @@ def _run_rk4(cl: ClosedLoop, settings: SimulationSettings, t_eval_pre) -> dict:
             if bar:
                 bar.update()
     except (KeyboardInterrupt, SystemError) as exc:
-        intr = as_interrupt(exc)
-        if intr is None:
-            raise
-        k = min(len(out_t), len(out_x))
-        del out_t[k:], out_x[k:]
-        failure = f"interrupted by {intr.signal_name} near t = {t_cur:.6g} (T - t = {T_end - t_cur:.3g})"
-        stats["interrupted"] = intr.signum
+        failure = _stop_on_interrupt(exc, out_t, out_x, stats,
+                                     f"near t = {t_cur:.6g} (T - t = {T_end - t_cur:.3g})")
     if bar:
         bar.close()
     t = np.array(out_t)

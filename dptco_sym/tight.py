@@ -299,7 +299,20 @@ def _reduced(data: TightData):
     return Q, Q.T @ A0 @ Q, Q.T @ B0, C0 @ Q, Ds
 
 
-class JointSdp:
+class _RetryingSdp:
+    """The common solve of the SDP forms: one retry with other numerics after a solver error."""
+
+    def solve(self, c: float, iota: float, k1, alpha1: float, alpha2: float, rho: float,
+              k2=None, a2: float = 1.0) -> SdpResult:
+        """Solve at these parameters; after a solver error, once more with a_2 scaled by 0.7
+        (the same problem up to the margin s, with different numerics)."""
+        res = self._solve(c, iota, k1, alpha1, alpha2, rho, k2, a2)
+        if res.params is None and res.status.startswith("solver error"):
+            res = self._solve(c, iota, k1, alpha1, alpha2, rho, k2, 0.7 * a2)
+        return res
+
+
+class JointSdp(_RetryingSdp):
     """The joint LMI of both layers as one parametrised (DPP) cvxpy problem, compiled once per
     scenario: parameters (c, iota, k1, alpha_1, alpha_2, rho) and optionally k2; n = 1 blocks,
     reduced orthonormal coordinates of psi_1 = 0, normalisation a_2 = 1. With ``fixed_k2=False``
@@ -364,15 +377,6 @@ class JointSdp:
             cons.append(k2v <= self.t)
             self.prob = cp.Problem(cp.Minimize(self.t), cons)
 
-    def solve(self, c: float, iota: float, k1, alpha1: float, alpha2: float, rho: float,
-              k2=None, a2: float = 1.0) -> SdpResult:
-        """Solve at these parameters; after a solver error, once more with a_2 scaled by 0.7
-        (the same problem up to the margin s, with different numerics)."""
-        res = self._solve(c, iota, k1, alpha1, alpha2, rho, k2, a2)
-        if res.params is None and res.status.startswith("solver error"):
-            res = self._solve(c, iota, k1, alpha1, alpha2, rho, k2, 0.7 * a2)
-        return res
-
     def _solve(self, c: float, iota: float, k1, alpha1: float, alpha2: float, rho: float,
               k2=None, a2: float = 1.0) -> SdpResult:
         d, N, ny = self.data, self.data.N, self.ny
@@ -422,7 +426,7 @@ def is_uniform(data: TightData) -> bool:
                 and np.all(data.k_m_bar == data.k_m_bar[0]))
 
 
-class ModeSdp:
+class ModeSdp(_RetryingSdp):
     """The joint LMI for identical agents with uniform gains and weights, split by Laplacian
     modes (L = V diag(lambda) V'): mode k carries [xi_k; psi_k] (psi_1 = 0 dropped) and the
     mode-k parts of e~_s1, e~_s2 and w; with uniform a_1, tau the S-procedure term
@@ -483,15 +487,6 @@ class ModeSdp:
             self.prob = cp.Problem(cp.Maximize(sm), cons)
         else:
             self.prob = cp.Problem(cp.Minimize(self.k2v), cons)
-
-    def solve(self, c: float, iota: float, k1, alpha1: float, alpha2: float, rho: float,
-              k2=None, a2: float = 1.0) -> SdpResult:
-        """Solve at these parameters; after a solver error, once more with a_2 scaled by 0.7
-        (the same problem up to the margin s, with different numerics)."""
-        res = self._solve(c, iota, k1, alpha1, alpha2, rho, k2, a2)
-        if res.params is None and res.status.startswith("solver error"):
-            res = self._solve(c, iota, k1, alpha1, alpha2, rho, k2, 0.7 * a2)
-        return res
 
     def _solve(self, c: float, iota: float, k1, alpha1: float, alpha2: float, rho: float,
               k2=None, a2: float = 1.0) -> SdpResult:
