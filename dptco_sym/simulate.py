@@ -299,6 +299,14 @@ class MultistepSwitch:
     def done(self, a: float, b: float, nsteps: int) -> None:
         self.h_prev = (b - a) / max(1, nsteps)
 
+    def fallback(self) -> ca.Function | None:
+        """After a failed Adams segment, BDF for a retry of the same segment (None if it was BDF):
+        a step-count or convergence failure of Adams is the stiffness the estimate missed."""
+        if not self.used or self.used[-1] != "adams":
+            return None
+        self.used[-1] = "bdf"
+        return self.F["bdf"]
+
 
 def _cvodes_block(cl: ClosedLoop, settings: SimulationSettings, grid: np.ndarray, scheme: str) -> ca.Function:
     """CVODES on the scaled segment ``dS F(rho Y) / rho`` with the block Newton schemes.
@@ -336,7 +344,10 @@ def scaled_integrator(cl: ClosedLoop, settings: SimulationSettings, grid: np.nda
     if scheme.startswith("block"):
         return _cvodes_block(cl, settings, grid, scheme)
     Xs, dS, rhs = scaled_segment_rhs(cl)
-    if settings.multistep == "auto" and scheme == "direct":
+    # auto: the Adams/BDF switch where the mu-clock is logarithmic in mu (mu_dot / mu^2 -> g_limit > 0:
+    # reciprocal, power m = 1); with g_limit = 0 (exp, power m > 1) segments grow without bound in s and
+    # a run through the switch was measured to exhaust max_num_steps where BDF alone does not
+    if settings.multistep == "auto" and scheme == "direct" and cl.system.schedule.g_limit > 0:
         F_adams, F_bdf = _cvodes("scaled_cvodes", rhs, Xs, dS, settings, grid, lmms=("adams", "bdf"))
         X = ca.SX.sym("X", cl.layout.n_scaled)
         return MultistepSwitch(F_adams, F_bdf, ca.Function("J", [X], [ca.jacobian(cl.scaled(X), X)]))
@@ -409,8 +420,19 @@ def _segment_loop(F: ca.Function, x0: np.ndarray, bounds: np.ndarray, K: int, pa
             except RuntimeError as exc:
                 if as_interrupt(exc) is not None:
                     raise as_interrupt(exc) from None
-                failure = _readable(exc, where(a, b, x), method)
-                break
+                retry = switch.fallback() if switch is not None else None
+                if retry is None:
+                    failure = _readable(exc, where(a, b, x), method)
+                    break
+                F = retry
+                stats["adams_retried_with_bdf"] = stats.get("adams_retried_with_bdf", 0) + 1
+                try:
+                    res = rho * np.asarray(F(x0=x / rho, p=p)["xf"])
+                except RuntimeError as exc2:
+                    if as_interrupt(exc2) is not None:
+                        raise as_interrupt(exc2) from None
+                    failure = _readable(exc2, where(a, b, x), method)
+                    break
             _accumulate(stats, F.stats())
             if switch is not None:
                 switch.done(a, b, int(F.stats().get("nsteps", 0)))
