@@ -38,7 +38,7 @@ from .errors import ComputationError, ScenarioError
 from .system import Gains, NetworkedSystem
 
 EPS = np.finfo(float).eps
-EXACT_MAX_N = 12          #: exact rational re-check (LDL') up to this many agents
+EXACT_MAX_N = 26          #: exact rational re-check (fraction-free LDL') up to this many agents
 ASSEMBLY_EXACT_MAX_N = 40  #: beyond EXACT_MAX_N: exact assembly, then float eigenvalues, up to this N
 EPS_THETA = 0.5           #: Young weight of sigma theta~' theta (rate sigma (2 - eps_theta) on theta~)
 
@@ -545,21 +545,31 @@ def make_sdp(data: TightData, fixed_k2: bool, s: float = 1e-6):
 
 # --------------------------------------------------------------- exact / float checks
 def exact_negative_definite(M: np.ndarray) -> tuple[bool, int | None]:
-    """-M positive definite, decided exactly: LDL' without pivoting of -M in Fractions; all
-    pivots > 0 iff -M > 0 (Sylvester's criterion). Returns (holds, first failing pivot)."""
-    A = [[-x for x in row] for row in M.tolist()]
+    """-M positive definite, decided exactly. The rational entries are brought to integers by their
+    common denominator, then fraction-free (Bareiss) elimination without pivoting gives the leading
+    principal minors of -M as its pivots: all > 0 iff -M > 0 (Sylvester's criterion). Integers
+    only, so there is no gcd per operation. Returns (holds, first failing pivot)."""
+    from fractions import Fraction
+
+    rows = [[-Fraction(x) for x in row] for row in M.tolist()]
+    den = 1
+    for row in rows:
+        for x in row:
+            den = math.lcm(den, x.denominator)
+    A = [[x.numerator * (den // x.denominator) for x in row] for row in rows]
     n = len(A)
+    prev = 1
     for k in range(n):
         piv = A[k][k]
         if piv <= 0:
             return False, k
+        rowk = A[k]
         for i in range(k + 1, n):
-            f = A[i][k] / piv
-            if f == 0:
-                continue
-            rowk, rowi = A[k], A[i]
+            rowi = A[i]
+            aik = rowi[k]
             for j in range(k + 1, n):
-                rowi[j] -= f * rowk[j]
+                rowi[j] = (piv * rowi[j] - aik * rowk[j]) // prev   # exact: Bareiss
+        prev = piv
     return True, None
 
 
@@ -667,12 +677,15 @@ def scalar_inequalities(data: TightData, gains: Gains, prm: TightParams) -> list
 def matrix_inequalities(data: TightData, gains: Gains, prm: TightParams, exact: bool | None = None,
                         with_matrix: bool = False) -> list[dict]:
     """Each LMI: its largest eigenvalue (NumPy, orthonormal basis), margin = -lambda_max, the
-    rounding bound, and, for N <= EXACT_MAX_N, the exact rational decision."""
+    rounding bound, and, for N <= EXACT_MAX_N, the exact rational decision. ``exact``: None chooses by
+    N, True forces the exact decision, False is a float screen (no exact work at all)."""
     mats = lmi_matrices(data, gains, prm)
-    if exact is None:
+    auto = exact is None
+    if auto:
         exact = data.N <= EXACT_MAX_N
     ex = lmi_matrices(data, gains, prm, exact=True) if exact else None
-    asm = lmi_matrices(data, gains, prm, exact=True) if (not exact and data.N <= ASSEMBLY_EXACT_MAX_N) else None
+    asm = lmi_matrices(data, gains, prm, exact=True) if (auto and not exact and data.N <= ASSEMBLY_EXACT_MAX_N) \
+        else None
     out = []
     for name, M in mats.items():
         M = (M + M.T) / 2
@@ -753,10 +766,12 @@ class TightCertificate:
 
 
 def evaluate(system: NetworkedSystem, gains: Gains, prm: TightParams, data: TightData | None = None,
-             with_matrix: bool = False) -> TightCertificate:
-    """Check a parameter set for gains: every matrix and scalar inequality, the constants and the verdict."""
+             with_matrix: bool = False, exact: bool | None = None) -> TightCertificate:
+    """Check a parameter set for gains: every matrix and scalar inequality, the constants and the verdict.
+    ``exact=False`` screens with float eigenvalues only (never a certified verdict)."""
     data = data or tight_data(system)
-    ineq = matrix_inequalities(data, gains, prm, with_matrix=with_matrix) + scalar_inequalities(data, gains, prm)
+    ineq = (matrix_inequalities(data, gains, prm, exact=exact, with_matrix=with_matrix)
+            + scalar_inequalities(data, gains, prm))
     kb = k2_bound(data, gains, prm)
     ineq.append({"name": "k2_bound", "rule": "min_i k2^i >= smallest common k2 for which the W LMI holds "
                  "with these P and weights (reported; the W LMI is the inequality)",
@@ -865,9 +880,11 @@ def _final_certificate(system, data, gains, al1, al2, rho, res: SdpResult) -> Ti
         r = fsdp.solve(gains.c, gains.iota, gains.k1, al1, al2, rho, gains.k2, a2=f / Pn)
         if r.params is None:
             continue
-        cand = evaluate(system, gains, tighten_rho(data, gains, r.params), data, with_matrix=True)
-        if cand.holds:
-            return cand
+        prm = tighten_rho(data, gains, r.params)
+        if evaluate(system, gains, prm, data, exact=False).holds:   # float screen, then the real check
+            cand = evaluate(system, gains, prm, data, with_matrix=True)
+            if cand.holds:
+                return cand
     return evaluate(system, gains, tighten_rho(data, gains, res.params), data, with_matrix=True)
 
 
