@@ -201,6 +201,7 @@ def test_tight_design_on_other_graphs(graph, tmp_path):
 
     row = run_one(graph, graph_scenarios()[graph], tmp_path)
     assert row["check_holds"], row
+    assert row["verdict"] == "certified (tight)", row   # exact check (N <= 26) with proven Property 3
     assert row["l1_l2"] < 1
     assert row["converged"], row["convergence"]
     assert row["reached_T_minus"] <= 1.01e-9
