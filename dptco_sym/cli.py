@@ -103,17 +103,21 @@ def cmd_design(args) -> int:
         g = result.gains
         print(f"Designed gains for {system.scenario.name} (objective: smallest max {args.objective}, margin "
               f"{args.margin}, on the {args.conditions} conditions)")
-        print(f"  c      = {g.c:.10g}   (c* = {result.c_star:.10g})")
-        print(f"  iota   = {g.iota:.10g}")
-        for name, arr in (("k1", g.k1), ("k2", g.k2), ("sigma", g.sigma)):
-            vals = sorted(set(f"{x:.10g}" for x in arr))
-            print(f"  {name:<6} = {', '.join(vals)}")
+        print_gains(g, f"c* = {result.c_star:.10g}")
         print(f"  Ipopt: {result.solver['status']} in {result.solver['iterations']} iterations")
         print()
         print(format_table(result.verification))
         if args.write:
             print(f"\nwrote {args.write}")
     return 0
+
+
+def print_gains(g, c_note: str) -> None:
+    """The designed gains, one line each (distinct values per agent), c with a note on its rate."""
+    print(f"  c      = {g.c:.10g}   ({c_note})")
+    print(f"  iota   = {g.iota:.10g}")
+    for name, arr in (("k1", g.k1), ("k2", g.k2), ("sigma", g.sigma)):
+        print(f"  {name:<6} = {', '.join(sorted({f'{x:.10g}' for x in arr}))}")
 
 
 def write_designed_scenario(sc, result, out: str) -> None:

@@ -674,6 +674,16 @@ def scalar_inequalities(data: TightData, gains: Gains, prm: TightParams) -> list
     return out
 
 
+def _scaled_lambda_max(M: np.ndarray) -> tuple[float, float]:
+    """Largest eigenvalue of the Jacobi-scaled D M D, D = diag(|M_ii|^-1/2), and its rounding bound.
+    The congruence keeps the inertia and puts the margin on a scale of one (a negative definite M
+    has a negative diagonal)."""
+    dg = np.abs(np.diag(M))
+    D = 1 / np.sqrt(np.where(dg > 0, dg, 1.0))
+    Ms = M * D[:, None] * D[None, :]
+    return float(np.linalg.eigvalsh(Ms).max()), rounding_bound(Ms)
+
+
 def matrix_inequalities(data: TightData, gains: Gains, prm: TightParams, exact: bool | None = None,
                         with_matrix: bool = False) -> list[dict]:
     """Each LMI: its largest eigenvalue (NumPy, orthonormal basis), margin = -lambda_max, the
@@ -689,13 +699,7 @@ def matrix_inequalities(data: TightData, gains: Gains, prm: TightParams, exact: 
     out = []
     for name, M in mats.items():
         M = (M + M.T) / 2
-        # congruence with the Jacobi scaling D = diag(|M_ii|^-1/2) keeps the inertia and puts the
-        # margin on a scale of one (a negative definite M has a negative diagonal)
-        dg = np.abs(np.diag(M))
-        Dj = 1 / np.sqrt(np.where(dg > 0, dg, 1.0))
-        Ms = M * Dj[:, None] * Dj[None, :]
-        lam = float(np.linalg.eigvalsh(Ms).max())
-        bound = rounding_bound(Ms)
+        lam, bound = _scaled_lambda_max(M)
         d = {"name": name, "rule": INEQUALITY_DOC[name], "dim": int(M.shape[0]), "lambda_max": lam,
              "lambda_max_unscaled": float(np.linalg.eigvalsh(M).max()),
              "margin": -lam, "rounding_bound": bound, "float_holds": bool(-lam > bound)}
@@ -712,12 +716,7 @@ def matrix_inequalities(data: TightData, gains: Gains, prm: TightParams, exact: 
             # of the exact one; 64 n eps ||.||_F bounds the rounding of a backward-stable symmetric
             # eigensolver in practice, but LAPACK proves no such constant: validated, not certified
             Mx = np.array(asm[name].tolist(), dtype=float)
-            Mx = (Mx + Mx.T) / 2
-            dx = np.abs(np.diag(Mx))
-            Dx = 1 / np.sqrt(np.where(dx > 0, dx, 1.0))
-            Mxs = Mx * Dx[:, None] * Dx[None, :]
-            lx = float(np.linalg.eigvalsh(Mxs).max())
-            bx = rounding_bound(Mxs)
+            lx, bx = _scaled_lambda_max((Mx + Mx.T) / 2)
             d.update({"exact_assembly_margin": -lx, "exact_assembly_rounding_bound": bx})
             d["holds"] = bool(-lx > bx)
             d["rigorous"] = False
@@ -1122,7 +1121,7 @@ def cmd_check_certificate(args) -> int:
 
 def cmd_design_tight(args) -> int:
     """``dptco design SCENARIO --certificate tight [--write OUT.toml] [--write-certificate CERT.json]``."""
-    from .cli import write_designed_scenario
+    from .cli import print_gains, write_designed_scenario
 
     if args.certificate != "tight":
         raise ScenarioError("<command line>", "--write-certificate", "--certificate tight as well "
@@ -1145,10 +1144,7 @@ def cmd_design_tight(args) -> int:
         g = result.gains
         print(f"Designed gains for {system.scenario.name} on the tight certificate "
               f"(objective: smallest max k2, margin {args.margin})")
-        print(f"  c      = {g.c:.10g}   (c*_P = alpha_1 = {result.certificate.constants['c_star']:.6g})")
-        print(f"  iota   = {g.iota:.10g}")
-        for name, arr in (("k1", g.k1), ("k2", g.k2), ("sigma", g.sigma)):
-            print(f"  {name:<6} = {', '.join(sorted({f'{x:.10g}' for x in arr}))}")
+        print_gains(g, f"c*_P = alpha_1 = {result.certificate.constants['c_star']:.6g}")
         print(f"  search: {result.search['evaluations']} SDPs ({result.search['sdp']}), "
               f"{result.search['wall_s']:.1f} s")
         print()
