@@ -3,6 +3,7 @@ entries are never executed and never accepted."""
 from __future__ import annotations
 
 import json
+import math
 
 import pytest
 import sympy as sp
@@ -211,6 +212,9 @@ def test_srepr_round_trip_property():
     @given(_expressions())
     def check(e):
         assume(not e.has(sp.zoo, sp.nan, sp.oo, -sp.oo, sp.I))  # not model expressions
+        # nor are numbers beyond double range (exp of a huge Float): the parser refuses their
+        # 500-digit exponents by its size limit, which is a cache miss, not a round trip
+        assume(all(math.isfinite(float(f)) for f in e.atoms(sp.Float)))
         assert parse_srepr(sp.srepr(e), {"x": x, "y": y}) == e
 
     check()
