@@ -58,7 +58,12 @@ def casadi_to_jax(f: ca.Function):
     return fj
 
 
-def diffrax_runs(system, rtol: float, atol: float, stops: list[float]) -> dict:
+def diffrax_runs(system, rtols: list[float], stops: list[float], max_steps: int = MAX_STEPS) -> list[dict]:
+    """Kvaerno5 + PID at each rtol (atol = 1e-2 rtol), from checkpoint to checkpoint.
+
+    One compiled solve takes (t0, t1, y0, rtol, atol) as traced arguments, so JAX compiles once for all
+    tolerances; each leg between checkpoints may take up to ``max_steps`` steps, so a run that stalls
+    near T still reports the checkpoints it passed."""
     import sys
     from pathlib import Path
 
@@ -69,25 +74,31 @@ def diffrax_runs(system, rtol: float, atol: float, stops: list[float]) -> dict:
     fj = casadi_to_jax(f)
     term = diffrax.ODETerm(lambda t, y, args: fj(jnp.reshape(t, (1,)), y))
     solver = diffrax.Kvaerno5()
-    ctrl = diffrax.PIDController(rtol=rtol, atol=atol, pcoeff=0.3, icoeff=0.3)
-    t0 = float(system.schedule.t0)
-    y0 = jnp.asarray(cl.initial_physical())
 
     @jax.jit
-    def solve(y0):
-        return diffrax.diffeqsolve(term, solver, t0=t0, t1=stops[-1], dt0=1e-6, y0=y0,
-                                   saveat=diffrax.SaveAt(ts=jnp.asarray(stops)), stepsize_controller=ctrl,
-                                   max_steps=MAX_STEPS, throw=False)
+    def leg(t0, t1, y0, rtol, atol):
+        ctrl = diffrax.PIDController(rtol=rtol, atol=atol, pcoeff=0.3, icoeff=0.3)
+        return diffrax.diffeqsolve(term, solver, t0=t0, t1=t1, dt0=1e-6, y0=y0, saveat=diffrax.SaveAt(t1=True),
+                                   stepsize_controller=ctrl, max_steps=max_steps, throw=False)
 
+    t_start = float(system.schedule.t0)
+    y_start = jnp.asarray(cl.initial_physical())
     c0 = time.perf_counter()
-    sol = solve(y0)
-    jax.block_until_ready(sol.ys)
+    jax.block_until_ready(leg(t_start, t_start + 1e-4, y_start, 1e-6, 1e-8).ys)
     compile_s = time.perf_counter() - c0
-    w0, c0 = time.perf_counter(), time.process_time()
-    sol = solve(y0)
-    ys = np.asarray(jax.block_until_ready(sol.ys))
-    wall, cpu = time.perf_counter() - w0, time.process_time() - c0
-    ok = bool(sol.result == diffrax.RESULTS.successful)
-    states = {t: ys[k] for k, t in enumerate(stops) if np.all(np.isfinite(ys[k]))}
-    return {"wall_s": wall, "cpu_s": cpu, "compile_s": compile_s, "states": states, "cl": cl,
-            "nsteps": int(sol.stats["num_steps"]), "failure": None if ok else str(sol.result)}
+    runs = []
+    for rtol in rtols:
+        w0, c0 = time.perf_counter(), time.process_time()
+        t_a, y, states, nsteps, failure = t_start, y_start, {}, 0, None
+        for t_b in stops:
+            sol = leg(t_a, t_b, y, rtol, 1e-2 * rtol)
+            jax.block_until_ready(sol.ys)
+            nsteps += int(sol.stats["num_steps"])
+            if sol.result != diffrax.RESULTS.successful:
+                failure = f"{sol.result} in physical time t in [{t_a:.9g}, {t_b:.9g}]"
+                break
+            t_a, y = t_b, sol.ys[-1]
+            states[t_b] = np.asarray(y)
+        runs.append({"rtol": rtol, "wall_s": time.perf_counter() - w0, "cpu_s": time.process_time() - c0,
+                     "compile_s": compile_s, "states": states, "cl": cl, "nsteps": nsteps, "failure": failure})
+    return runs

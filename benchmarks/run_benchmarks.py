@@ -493,14 +493,13 @@ def bench_diffrax(quick: bool) -> dict:
                                               max_num_steps=2_000_000), t_eval=cps)
     ref_err = {t: ref.ybar_error[ref.at(t)] for t in cps}
     rows = []
-    for rtol in ([1e-6] if quick else [1e-6, 1e-8]):
-        r = diffrax_runs(system, rtol, rtol * 1e-2, cps[:3])
+    for r in diffrax_runs(system, [1e-6] if quick else [1e-6, 1e-7, 1e-8], cps[:3]):
         errs = {repr(t): _rel(_physical_ybar_error(r["cl"], x), ref_err[t]) for t, x in r["states"].items()
                 if np.all(np.isfinite(x))}
-        rows.append({"method": "diffrax Kvaerno5 + PID (JAX float64, compiled)", "setting": f"rtol {rtol:g}",
-                     "wall_s": r["wall_s"], "cpu_s": r["cpu_s"], "errors": errs, "failure": r.get("failure"),
-                     "nsteps": r.get("nsteps"), "compile_s": r.get("compile_s"), "rtol": rtol})
-        print(f"  diffrax rtol {rtol:g}: {rows[-1]}", flush=True)
+        rows.append({"method": "diffrax Kvaerno5 + PID (JAX float64, compiled)", "setting": f"rtol {r['rtol']:g}",
+                     "wall_s": r["wall_s"], "cpu_s": r["cpu_s"], "errors": errs, "failure": r["failure"],
+                     "nsteps": r["nsteps"], "compile_s": r["compile_s"], "rtol": r["rtol"]})
+        print(f"  diffrax rtol {r['rtol']:g}: {rows[-1]}", flush=True)
     return {"rows": rows}
 
 
