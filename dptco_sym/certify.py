@@ -132,10 +132,16 @@ class CertifyReport:
         return self.verification.paper_certified
 
     def to_dict(self) -> dict:
-        return {"claims": [c.to_dict() for c in self.claims], "trajectory": self.trajectory,
-                "frontier": self.frontier.to_dict(),
-                "certified": self.certified, "paper_certified": self.paper_certified,
-                "corrected": self.verification.corrected.to_dict(), "late_phase": self.late_phase}
+        doc = {"claims": [c.to_dict() for c in self.claims], "trajectory": self.trajectory,
+               "frontier": self.frontier.to_dict(),
+               "certified": self.certified, "paper_certified": self.paper_certified,
+               "corrected": self.verification.corrected.to_dict(), "late_phase": self.late_phase}
+        scope = self.verification.objective_scope
+        if scope is not None:   # a non-quadratic objective: every claim states its scope
+            for c in doc["claims"]:
+                c["scope"] = scope.of(c["name"]).scope
+            doc["objective"] = scope.to_dict("c")
+        return doc
 
     def summary_text(self) -> str:
         def fmt(x):
@@ -175,6 +181,8 @@ class CertifyReport:
         if lp.get("rate") is not None:
             lines.append(f"late-phase linearisation: growth rate {lp['rate']:.4g} "
                          f"(accuracy {lp['accuracy']:.2g}): {lp['verdict']}")
+        if self.verification.objective_scope is not None:
+            lines += self.verification.objective_scope.lines("c")
         lines += verdict_lines(self.verification)
         return "\n".join(lines)
 

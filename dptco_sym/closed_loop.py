@@ -12,8 +12,10 @@ agent-major inside each block), with the controller (eq:pi^i), (eq:z_1^i),
 ``e~_r = mu^iota [e_varpi; e_v]``, ``e~_s = [mu^iota e_y; mu^(iota-1)(qdot + mu k1 e_y)]``,
 ``ell = ln mu`` and ``m`` an auxiliary copy of the mean of ``e~_v``. In s:
 
-* ``de~_varpi/ds = iota g e~_varpi + D``, ``D = -c (Lbar X_r + e~_v + H X_r)``,
-  ``X_r = e~_varpi + e~_s1``, ``g = mu_dot / mu^2``;
+* ``de~_varpi/ds = iota g e~_varpi + D``, ``D = -c (Lbar X_r + e~_v + G(X_r))``,
+  ``X_r = e~_varpi + e~_s1``, ``g = mu_dot / mu^2``, with the objective's difference quotient
+  ``G^i(X_r) = mu^iota (grad f^i(z* + mu^-iota X_r^i) - grad f^i(z*))`` (``H^i X_r^i`` for quadratics),
+  formed without cancellation by the objective (objective.py);
 * ``de~_v/ds = iota g (e~_v - m) + c Lbar X_r`` and ``dm/ds = (iota g + 1)(mean(e~_v) - m)``:
   the consensus direction ``psi_1`` (identically zero by Proposition 1, unstable with
   rate ``iota g`` in these coordinates) is removed without coupling every agent to
@@ -93,7 +95,9 @@ class ClosedLoop:
         self._M, self._C, self._Omega = fns["M"], fns["C"], fns["Omega"]
         self.z_star = system.z_star
         self.offsets = system.objective.offsets
-        self.grad_at_opt = system.objective.gradient(np.tile(self.z_star, (system.N, 1)))
+        self.objective = system.objective
+        self.grad_at_opt = self.objective.gradient(np.tile(self.z_star, (system.N, 1)))
+        self.objective_parameters = self.objective.agent_parameters(self.z_star)   #: (N, k) rows par_i
 
     # ---------------------------------------------------------- helpers
     def _laplacian_times(self, x, n: int):
@@ -134,7 +138,7 @@ class ClosedLoop:
         for i in range(N):
             qi, qdi, thi = _agent(q, i, n), _agent(qd, i, n), _agent(th, i, p)
             yb = _agent(ybar, i, n)
-            grad = self.system.objective.casadi_gradient(i, yb)
+            grad = self.objective.casadi_gradient(yb, ca.DM(self.objective_parameters[i]))
             d_varpi.append(-g.c * mu * (grad + chi[i] + _agent(v, i, n)))
             d_v.append(g.c * mu * chi[i])
             e_y = yb - _agent(varpi, i, n)
@@ -179,7 +183,8 @@ class ClosedLoop:
             Xri, evi, eVi, e1i, e2i, thi = (_agent(Xr, i, n), _agent(ev, i, n), _agent(eV, i, n),
                                            _agent(e1, i, n), _agent(e2, i, n), _agent(th, i, p))
             k1, k2, sg = g.k1[i], g.k2[i], g.sigma[i]
-            D = -g.c * (LX[i] + eVi + self.system.objective.casadi_gradient_difference(i, Xri))
+            grad_q = self.objective.casadi_difference_quotient(Xri, inv_mu_iota, ca.DM(self.objective_parameters[i]))
+            D = -g.c * (LX[i] + eVi + grad_q)
             d_ev.append(g.iota * gg * evi + D)
             d_eV.append(g.iota * gg * (eVi - m) + g.c * LX[i])
             d_e1.append(g.iota * gg * e1i + e2i - k1 * e1i - D)
@@ -213,7 +218,8 @@ class ClosedLoop:
 
         ``x_i = [e~_varpi^i; e~_v^i; e~_s1^i; e~_s2^i; theta_hat^i]``, ``nbr_i = sum_j w_ij X_r^j`` (the
         neighbours' part of the Laplacian term, so ``(L X_r)_i = deg_i X_r^i - nbr_i``) and ``par_i`` the
-        agent's data ``[k1, k2, sigma, deg, z* + omega^i, theta^i, nonzeros of H^i]``. Formulated once for every N;
+        agent's data ``[k1, k2, sigma, deg, z* + omega^i, theta^i, objective row par_i]`` (the objective's
+        difference quotient of the gradient is an expression of X_r^i, mu^-iota and par_i). Formulated once for every N;
         the agents differ only in ``par_i``. Same equations as :meth:`_scaled_rhs`."""
         g = self.gains
         n, p = self.layout.n, self.layout.p
@@ -221,18 +227,16 @@ class ClosedLoop:
         nbr = ca.SX.sym("nbr", n)
         ell = ca.SX.sym("ell")
         m = ca.SX.sym("m", n)
-        Hsp = self._hessian_sparsity
-        par = ca.SX.sym("par", 4 + n + p + Hsp.nnz())
+        par = ca.SX.sym("par", 4 + n + p + self.objective_parameters.shape[1])
         evi, eVi, e1i, e2i, thi = xi[0:n], xi[n:2 * n], xi[2 * n:3 * n], xi[3 * n:4 * n], xi[4 * n:]
         k1, k2, sg, deg = par[0], par[1], par[2], par[3]
         q_ref, th_true = par[4:4 + n], par[4 + n:4 + n + p]
-        H = ca.SX(Hsp, par[4 + n + p:])
         gg = self.system.schedule.casadi_g_of_ell(ell)
         inv_mu_iota = ca.exp(-g.iota * ell)
         inv_mu = ca.exp(-ell)
         Xri = evi + e1i
         LXi = deg * Xri - nbr
-        D = -g.c * (LXi + eVi + ca.mtimes(H, Xri))
+        D = -g.c * (LXi + eVi + self.objective.casadi_difference_quotient(Xri, inv_mu_iota, par[4 + n + p:]))
         qd_hat = e2i - k1 * e1i
         qi = q_ref + inv_mu_iota * Xri
         qdi = ca.exp((1 - g.iota) * ell) * qd_hat
@@ -249,13 +253,6 @@ class ClosedLoop:
         J = ca.jacobian(dx, ca.vertcat(xi, ell, m))
         jf = ca.Function("scaled_agent_jac", args, [J.nz[:]], names, ["jac_nz"])
         return f, jf, J.sparsity()
-
-    @cached_property
-    def _hessian_sparsity(self) -> ca.Sparsity:
-        """Union of the objective Hessians' nonzero patterns (the gradient difference is H^i x)."""
-        nzH = np.any(self.system.objective.hessians() != 0, axis=0)
-        r, c = np.nonzero(nzH)
-        return ca.Sparsity.triplet(self.layout.n, self.layout.n, r.tolist(), c.tolist())
 
     @cached_property
     def _agent_data(self) -> dict:
@@ -280,11 +277,9 @@ class ClosedLoop:
         keys = sorted(acc, key=lambda rc: (rc[1], rc[0]))
         A_kron = ca.DM(ca.Sparsity.triplet(N * n, N * n, [k[0] for k in keys], [k[1] for k in keys]),
                        [acc[k] for k in keys]) if keys else ca.DM(N * n, N * n)
-        H = self.system.objective.hessians()
-        Hr, Hc = (np.asarray(a) for a in self._hessian_sparsity.get_triplet())
         P = np.column_stack([np.concatenate([[g.k1[i], g.k2[i], g.sigma[i], deg[i]],
                                              self.z_star + self.offsets[i], self.system.theta[i],
-                                             H[i][Hr, Hc]]) for i in range(N)])
+                                             self.objective_parameters[i]]) for i in range(N)])
         sl = L.scaled_slices()
         # global index of local state k of agent i (x_i = [e_varpi; e_v; e_s1; e_s2; theta_hat])
         loc = np.zeros((4 * n + p + 1 + n, N), dtype=int)

@@ -47,6 +47,7 @@ class ProblemConstants:
     laplacian_eigenvalues: np.ndarray = field(default=None)
     k_m_low_proven: np.ndarray | None = None
     k_m_bar_proven: np.ndarray | None = None
+    objective_scope: object = None   #: scope.ObjectiveScope of a non-quadratic objective, else None
 
     def __post_init__(self):
         if self.laplacian_eigenvalues is None:
@@ -173,4 +174,5 @@ def problem_constants(system: NetworkedSystem) -> ProblemConstants:
         k_m_low=system.k_m_low, k_m_bar=system.k_m_bar, laplacian_eigenvalues=ev,
         k_m_low_proven=_proven_or_none(bounds, "k_m_low_proven"),
         k_m_bar_proven=_proven_or_none(bounds, "k_m_bar_proven"),
+        objective_scope=system.objective.scope(),
     )

@@ -67,7 +67,7 @@ GRAPH_KINDS = ("cycle", "path", "star", "complete")
 MODEL_KINDS = ("two_link", "custom", "planar_arm")
 SCHEDULE_KINDS = ("reciprocal", "power", "exp")
 FORMATIONS = ("hexagon", "polygon", "none")
-OBJECTIVE_KINDS = ("source_seeking",)
+OBJECTIVE_KINDS = ("source_seeking", "robust_source_seeking")
 
 Vec = tuple[float, ...]
 Rows = tuple[Vec, ...]
@@ -112,7 +112,8 @@ class ModelSpec:
 
 @dataclass(frozen=True)
 class ObjectiveSpec:
-    """Source seeking (eq:opti_problem-1) in the optimisation coordinates ybar = y - omega."""
+    """Source seeking (eq:opti_problem-1) in the optimisation coordinates ybar = y - omega; with
+    ``kind = "robust_source_seeking"`` a pseudo-Huber distance of transition radius ``width``."""
 
     kind: str
     source: Vec
@@ -120,6 +121,7 @@ class ObjectiveSpec:
     s2: Vec
     formation: str
     offsets: Rows
+    width: float | None = None
 
 
 @dataclass(frozen=True)
@@ -585,8 +587,9 @@ def regular_polygon(n_agents: int) -> Rows:
 
 
 def _objective(root: _Table, n_agents: int, n: int) -> ObjectiveSpec:
-    t = root.sub("objective", ("kind", "source", "s1", "s2", "formation", "offsets"))
+    t = root.sub("objective", ("kind", "source", "s1", "s2", "formation", "offsets", "width"))
     kind = t.choice("kind", OBJECTIVE_KINDS)
+    width = _robust_width(t, kind, n_agents)
     source = _vector(t.get("source"), t, "source", n)
     s1 = _per_agent_scalar(t, "s1", n_agents, lo=0.0, hi=LIMITS["s1, s2"])
     s2 = _per_agent_scalar(t, "s2", n_agents, lo=0.0, hi=LIMITS["s1, s2"])
@@ -609,7 +612,21 @@ def _objective(root: _Table, n_agents: int, n: int) -> ObjectiveSpec:
             if formation == "hexagon" and n_agents != 6:
                 raise t.err("formation", "6 agents for 'hexagon' (use 'polygon' for other N)", n_agents)
             offsets = regular_polygon(n_agents)
-    return ObjectiveSpec(kind, source, s1, s2, formation, offsets)
+    return ObjectiveSpec(kind, source, s1, s2, formation, offsets, width)
+
+
+def _robust_width(t: _Table, kind: str, n_agents: int) -> float | None:
+    """``width`` (> 0) only and always with the robust kind, whose strong convexity rests on s2 > 0."""
+    if kind != "robust_source_seeking":
+        if t.has("width"):
+            raise t.err("width", "'width' only with kind = 'robust_source_seeking'")
+        return None
+    s2 = _per_agent_scalar(t, "s2", n_agents, lo=0.0, hi=LIMITS["s1, s2"])
+    for i in range(n_agents):
+        if s2[i] <= 0:
+            raise t.err("s2", "s2 > 0 for every agent with kind = 'robust_source_seeking' (its strong convexity "
+                        f"constant is rho_c^i = 2 s2^i); agent {i} has s2 = {s2[i]:g}")
+    return t.number("width", lo=0.0, lo_open=True, hi=BIG)
 
 
 def _schedule(root: _Table) -> ScheduleSpec:

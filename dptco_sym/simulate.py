@@ -720,8 +720,7 @@ def simulate(system: NetworkedSystem, settings: SimulationSettings = SimulationS
             pre["t"] = np.concatenate([pre_t, tg])
             stats["post_T_nsteps"] = st.get("nsteps", 0)
             stats["nsteps"] = stats.get("nsteps", 0) + st.get("nsteps", 0)
-    H = system.objective.hessians()
-    global_grad = np.linalg.norm(np.einsum("iab,kib->ka", H, parts["ybar_error"]), axis=1)
+    global_grad = np.linalg.norm(system.objective.sum_gradient_difference(cl.z_star, parts["ybar_error"]), axis=1)
     result = SimulationResult(
         method=settings.method, t=np.asarray(pre["t"]), **parts, global_gradient=global_grad, z_star=cl.z_star,
         T=sch.T, t0=sch.t0,

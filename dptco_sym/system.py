@@ -14,7 +14,7 @@ from .errors import ModelError, ScenarioError
 from .graph import Graph, graph_from_spec
 from .model import ELModel, build_model
 from .model_bounds import MassBounds, mass_bounds
-from .objective import SourceSeeking, objective_from_scenario
+from .objective import Objective, objective_from_scenario
 from .scenario import Scenario
 from .schedule import Schedule, schedule_from_spec
 
@@ -47,7 +47,7 @@ class NetworkedSystem:
     scenario: Scenario
     graph: Graph
     model: ELModel
-    objective: SourceSeeking
+    objective: Objective
     schedule: Schedule
     theta: np.ndarray          # (N, p) true parameters
     theta_bounds: tuple        # per agent, p (lo, hi) pairs

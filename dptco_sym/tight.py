@@ -90,7 +90,11 @@ def mass_bounds_source(system: NetworkedSystem) -> tuple[np.ndarray, np.ndarray,
 def tight_data(system: NetworkedSystem) -> TightData:
     """Collect the certificate's data; objectives whose Hessians are not h_i I_n are out of scope."""
     obj = system.objective
-    Hs = obj.hessians()
+    Hs = obj.constant_hessians()
+    if Hs is None:
+        raise ScenarioError(system.scenario.path, "objective.kind",
+                            "quadratic local objectives with Hessians h_i I_n (the tight certificate is proven for "
+                            "quadratic costs only)", obj.kind)
     h = np.array([Hs[i][0, 0] for i in range(system.N)], float)
     for i in range(system.N):
         if not np.array_equal(Hs[i], h[i] * np.eye(system.n)):

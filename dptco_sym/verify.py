@@ -269,6 +269,7 @@ class Verification:
     conditions: dict
     paper_certified: bool
     corrected: CorrectedVerification
+    objective_scope: object = None   #: scope.ObjectiveScope for a non-quadratic objective (else no output)
 
     @property
     def certified(self) -> bool:
@@ -279,9 +280,12 @@ class Verification:
         return self.certified if conditions == "corrected" else self.paper_certified
 
     def to_dict(self) -> dict:
-        return {"constants": self.constants, "conditions": _conditions_dict(self.conditions),
-                "paper_certified": self.paper_certified, "corrected": self.corrected.to_dict(),
-                "certified": self.certified}
+        doc = {"constants": self.constants, "conditions": _conditions_dict(self.conditions),
+               "paper_certified": self.paper_certified, "corrected": self.corrected.to_dict(),
+               "certified": self.certified}
+        if self.objective_scope is not None:
+            doc["objective"] = self.objective_scope.to_dict("v")
+        return doc
 
 
 def verify_gains(pc: ProblemConstants, g: Gains) -> Verification:
@@ -320,7 +324,7 @@ def verify_gains(pc: ProblemConstants, g: Gains) -> Verification:
     else:
         reason = "every step of the corrected Lemma 3 and Theorem 1 holds (Property 3 bounds proven)"
     corrected = CorrectedVerification(corr_constants, corr, bool(holds and holds_proven), reason)
-    return Verification(constants, printed, _all_hold(printed), corrected)
+    return Verification(constants, printed, _all_hold(printed), corrected, pc.objective_scope)
 
 
 def verify(system: NetworkedSystem, gains: Gains | None = None) -> Verification:
@@ -347,8 +351,9 @@ def _condition_rows(conditions: dict) -> list[str]:
 
 def verdict_lines(v: Verification) -> list[str]:
     """The two verdict lines every text output ends with."""
+    scope = "" if v.objective_scope is None else v.objective_scope.verdict_qualifier()
     return [f"certified by the corrected proof: {'yes' if v.certified else 'no'}"
-            + ("" if v.certified else f" ({v.corrected.reason})"),
+            + (scope if v.certified else f" ({v.corrected.reason})"),
             f"DC1-DC4 as printed in the paper: {'yes' if v.paper_certified else 'no'}"]
 
 
@@ -372,5 +377,7 @@ def format_table(v: Verification) -> str:
     lines.append("DC1-DC4 with the corrected constants")
     lines += _condition_rows(v.corrected.conditions)
     lines.append("")
+    if v.objective_scope is not None:
+        lines += v.objective_scope.lines("v") + [""]
     lines += verdict_lines(v)
     return "\n".join(lines)
