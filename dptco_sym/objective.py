@@ -190,7 +190,8 @@ class SourceSeeking:
 @dataclass(frozen=True)
 class NewtonOptimum:
     """z* by Newton's method on sum_i f^i with its a-posteriori error bound: by strong convexity
-    ``||z - z*_exact|| <= ||sum_i grad f^i(z)|| / sum_i rho_c^i``."""
+    ``||z - z*_exact|| <= ||sum_i grad f^i(z)|| / sum_i rho_c^i``, with the float residual enlarged by
+    NEWTON_RTOL sum_i ||grad f^i(z)|| for the rounding of the gradient sum."""
 
     z: np.ndarray
     residual: float       #: ||sum_i grad f^i(z)||
@@ -203,34 +204,35 @@ class NewtonOptimum:
 
 
 def newton_optimum(obj: Objective, z0: np.ndarray | None = None) -> NewtonOptimum:
-    """Minimise F(z) = sum_i f^i(z) (strongly convex) by damped Newton steps. Stops when the
-    residual ||grad F|| is at most NEWTON_RTOL sum_i ||grad f^i(z)|| (rounding level) or no step
-    decreases it further."""
+    """Minimise F(z) = sum_i f^i(z) (strongly convex) by Newton steps with Armijo backtracking. Stops
+    when the residual ||grad F|| is at most NEWTON_RTOL sum_i ||grad f^i(z)|| (rounding level) or when
+    no step along the Newton direction lowers F or the residual any more."""
     N = obj.n_agents
-    z = np.zeros(obj.n) if z0 is None else np.asarray(z0, dtype=float)
     def parts(z):
         zz = np.tile(z, (N, 1))
         g = obj.gradient(zz)
-        return float(obj.value(zz).sum()), g.sum(axis=0), float(np.linalg.norm(g, axis=1).sum())
-    F, G, scale = parts(z)
-    for it in range(1, NEWTON_MAX_ITER + 1):
-        if np.linalg.norm(G) <= NEWTON_RTOL * max(scale, 1.0):
-            break
+        return z, float(obj.value(zz).sum()), g.sum(axis=0), float(np.linalg.norm(g, axis=1).sum())
+    z, F, G, scale = parts(np.zeros(obj.n) if z0 is None else np.asarray(z0, dtype=float))
+    iterations = 0
+    while np.linalg.norm(G) > NEWTON_RTOL * max(scale, 1.0):
+        if iterations == NEWTON_MAX_ITER:
+            raise ComputationError(f"Newton's method for z* did not converge in {NEWTON_MAX_ITER} iterations "
+                                   f"(residual {np.linalg.norm(G):.3g})")
+        iterations += 1
         step = np.linalg.solve(obj.hessian(np.tile(z, (N, 1))).sum(axis=0), -G)
         t = 1.0
         while t > 1e-12:
-            Fn, Gn, sn = parts(z + t * step)
-            if Fn <= F + 1e-4 * t * float(G @ step) or np.linalg.norm(Gn) < np.linalg.norm(G):
+            trial = parts(z + t * step)
+            if trial[1] <= F + 1e-4 * t * float(G @ step) or np.linalg.norm(trial[2]) < np.linalg.norm(G):
                 break
             t /= 2
         else:
-            break
-        z, F, G, scale = z + t * step, Fn, Gn, sn
-    else:
-        raise ComputationError(f"Newton's method for z* did not converge in {NEWTON_MAX_ITER} iterations "
-                               f"(residual {np.linalg.norm(G):.3g})")
+            break          # the residual is at rounding level along this direction
+        z, F, G, scale = trial
     res = float(np.linalg.norm(G))
-    return NewtonOptimum(z, res, res / float(np.sum(obj.rho_c_per_agent)), it)
+    # the float residual plus the rounding allowance of the gradient sum bounds the exact residual
+    bound = (res + NEWTON_RTOL * max(scale, 1.0)) / float(np.sum(obj.rho_c_per_agent))
+    return NewtonOptimum(z, res, bound, iterations)
 
 
 class NewtonOptimumMixin:
