@@ -34,6 +34,16 @@ def _report_claims(report: CertifyReport) -> list[str]:
     return lines
 
 
+def _report_scope(v: Verification) -> list[str]:
+    """The scope block of a non-quadratic objective (none for quadratic ones)."""
+    if v.objective_scope is None:
+        return []
+    head, *rest = v.objective_scope.lines("c")
+    return ["", "## Scope of each claim", "", head, "", *(f"- {line.strip()}" for line in rest[:1]), "",
+            "| claim | scope | why |", "|---|---|---|",
+            *(f"| {c.claim} | {c.scope} | {c.note} |" for c in v.objective_scope.claims)]
+
+
 def _report_conditions(v: Verification) -> list[str]:
     lines = []
     for title, conds in (("as printed", v.conditions),
@@ -123,7 +133,7 @@ def write_report(report: CertifyReport, system: NetworkedSystem, out: Path) -> P
              f"Scenario `{sc.path}`: N = {system.N}, model `{sc.model.kind}`, schedule `{sc.schedule.kind}`, "
              f"T = {sc.schedule.T}.", "",
              *(f"**{line}**" + "  " for line in verdict_lines(report.verification)), ""]
-    lines += _report_claims(report) + _report_conditions(report.verification)
+    lines += _report_claims(report) + _report_scope(report.verification) + _report_conditions(report.verification)
     lines += _report_trajectory(report.trajectory) + _report_late_phase(report.late_phase)
     lines += _report_frontier(report.frontier)
     lines += [f"![{fig}]({fig})" for fig in figs]
