@@ -231,7 +231,7 @@ def newton_optimum(obj: Objective, z0: np.ndarray | None = None) -> NewtonOptimu
         z, F, G, scale = trial
     res = float(np.linalg.norm(G))
     # the float residual plus the rounding allowance of the gradient sum bounds the exact residual
-    bound = (res + NEWTON_RTOL * max(scale, 1.0)) / float(np.sum(obj.rho_c_per_agent))
+    bound = float((res + NEWTON_RTOL * max(scale, 1.0)) / np.sum(obj.rho_c_per_agent))
     return NewtonOptimum(z, res, bound, iterations)
 
 
