@@ -254,9 +254,12 @@ def objective_from_scenario(sc) -> Objective:
     source, offsets = np.array(spec.source, dtype=float), np.array(spec.offsets, dtype=float)
     y0 = np.array(sc.initial.y, dtype=float)
     if spec.kind == "robust_source_seeking":
-        from .pseudo_huber import RobustSourceSeeking
+        from .pseudo_huber import robust_from_spec
 
-        return RobustSourceSeeking(s1, s2, float(spec.width), source, offsets, y0)
+        return robust_from_spec(sc.path, spec, source, offsets, y0)
+    if spec.width is not None:
+        raise ScenarioError(sc.path, "objective.width", "'width' only with kind = 'robust_source_seeking'",
+                            spec.width)
     bad = np.nonzero(s1 + s2 <= 0)[0]
     if bad.size:
         raise ScenarioError(sc.path, "objective.s1",

@@ -112,8 +112,7 @@ class ModelSpec:
 
 @dataclass(frozen=True)
 class ObjectiveSpec:
-    """Source seeking (eq:opti_problem-1) in the optimisation coordinates ybar = y - omega; with
-    ``kind = "robust_source_seeking"`` a pseudo-Huber distance of transition radius ``width``."""
+    """Source seeking (eq:opti_problem-1) in ybar = y - omega (robust kind: objective.py checks width)."""
 
     kind: str
     source: Vec
@@ -589,7 +588,7 @@ def regular_polygon(n_agents: int) -> Rows:
 def _objective(root: _Table, n_agents: int, n: int) -> ObjectiveSpec:
     t = root.sub("objective", ("kind", "source", "s1", "s2", "formation", "offsets", "width"))
     kind = t.choice("kind", OBJECTIVE_KINDS)
-    width = _robust_width(t, kind, n_agents)
+    width = t.number("width", lo=0.0, lo_open=True, hi=BIG) if t.has("width") else None
     source = _vector(t.get("source"), t, "source", n)
     s1 = _per_agent_scalar(t, "s1", n_agents, lo=0.0, hi=LIMITS["s1, s2"])
     s2 = _per_agent_scalar(t, "s2", n_agents, lo=0.0, hi=LIMITS["s1, s2"])
@@ -613,20 +612,6 @@ def _objective(root: _Table, n_agents: int, n: int) -> ObjectiveSpec:
                 raise t.err("formation", "6 agents for 'hexagon' (use 'polygon' for other N)", n_agents)
             offsets = regular_polygon(n_agents)
     return ObjectiveSpec(kind, source, s1, s2, formation, offsets, width)
-
-
-def _robust_width(t: _Table, kind: str, n_agents: int) -> float | None:
-    """``width`` (> 0) only and always with the robust kind, whose strong convexity rests on s2 > 0."""
-    if kind != "robust_source_seeking":
-        if t.has("width"):
-            raise t.err("width", "'width' only with kind = 'robust_source_seeking'")
-        return None
-    s2 = _per_agent_scalar(t, "s2", n_agents, lo=0.0, hi=LIMITS["s1, s2"])
-    for i in range(n_agents):
-        if s2[i] <= 0:
-            raise t.err("s2", "s2 > 0 for every agent with kind = 'robust_source_seeking' (its strong convexity "
-                        f"constant is rho_c^i = 2 s2^i); agent {i} has s2 = {s2[i]:g}")
-    return t.number("width", lo=0.0, lo_open=True, hi=BIG)
 
 
 def _schedule(root: _Table) -> ScheduleSpec:
