@@ -7,6 +7,7 @@ gradient, the mapped closed loop against the agent-by-agent one, and the CLI end
 from __future__ import annotations
 
 import json
+import shutil
 import tomllib
 
 import casadi as ca
@@ -172,6 +173,22 @@ def test_mapped_loop_equals_the_agentwise_one_for_the_robust_objective():
         b, Jb = (np.array(v) for v in f_mx(x))
         np.testing.assert_allclose(b, a, rtol=1e-13, atol=1e-13 * np.abs(a).max())
         np.testing.assert_allclose(Jb, Ja, rtol=1e-13, atol=1e-13 * np.abs(Ja).max())
+
+
+@pytest.mark.skipif(shutil.which("gcc") is None, reason="gcc not installed")
+def test_mapped_block_run_follows_the_direct_run_for_the_robust_objective(tmp_path, monkeypatch):
+    """A run on the mapped formulation (block-direct, C code independent of N) follows the SX one."""
+    from dptco_sym.simulate import SimulationSettings, simulate
+
+    monkeypatch.setenv("DPTCO_JIT_CACHE", str(tmp_path))
+    system = build_system(load_scenario(ROBUST))
+    ts = [0.5, 1.5, 1.99]
+    ref = simulate(system, SimulationSettings(t_end=2.1, newton_scheme="direct"), t_eval=ts)
+    r = simulate(system, SimulationSettings(t_end=2.1, newton_scheme="block-direct"), t_eval=ts)
+    assert r.closest_to_T <= 1e-9 * (1 + 1e-6)
+    for t in ts:
+        np.testing.assert_allclose(r.y[r.at(t)], ref.y[ref.at(t)], atol=1e-8)
+        np.testing.assert_allclose(r.varpi[r.at(t)], ref.varpi[ref.at(t)], atol=1e-8)
 
 
 def test_physical_and_scaled_loops_agree_on_the_gradient_term():
