@@ -22,7 +22,7 @@ import casadi as ca
 import numpy as np
 import sympy as sp
 
-from .errors import ComputationError, ScenarioError
+from .errors import ComputationError, ScenarioError, SettingError
 from .objective import NewtonOptimumMixin
 
 
@@ -98,6 +98,10 @@ class RobustSourceSeeking(NewtonOptimumMixin):
     kind: ClassVar[str] = "robust_source_seeking"
 
     def __post_init__(self):
+        if np.any(np.asarray(self.s1) < 0) or np.any(np.asarray(self.s2) <= 0) or not self.width > 0:
+            raise SettingError("objective (s1, s2, width)", "s1 >= 0, s2 > 0 and width > 0 for every agent (the "
+                               "constants rho_c = 2 s2 and varrho_c = 2 s2 + s1 need them)",
+                               f"s1 = {self.s1}, s2 = {self.s2}, width = {self.width}", where="RobustSourceSeeking")
         if not prove_hessian_bounds(self.n).holds:
             raise ComputationError(f"the symbolic proof of the pseudo-Huber Hessian bounds failed for n = {self.n}")
 

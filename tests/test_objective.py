@@ -285,3 +285,14 @@ def test_robust_objective_designs_simulates_to_T_and_certifies(tmp_path):
     assert by_name["tau_bounded"].startswith("linearisation")
     report = (tmp_path / "cert" / "report.md").read_text()
     assert "## Scope of each claim" in report and "| tight_certificate | proven for quadratic costs only |" in report
+
+
+@pytest.mark.parametrize("s1, s2, width", [(-0.5, 0.5, 1.0), (1.0, 0.0, 1.0), (1.0, 0.5, 0.0)])
+def test_robust_objective_refuses_parameters_its_constants_do_not_cover(s1, s2, width):
+    """With s1 < 0 the Hessian range is [2 s2 + s1, 2 s2), not [rho_c, varrho_c] = [2 s2, 2 s2 + s1]."""
+    from dptco_sym.errors import SettingError
+    from dptco_sym.pseudo_huber import RobustSourceSeeking
+
+    with pytest.raises(SettingError, match="s2 > 0"):
+        RobustSourceSeeking(s1=np.array([s1]), s2=np.array([s2]), width=width, source=np.zeros(2),
+                            offsets=np.zeros((1, 2)), y0=np.ones((1, 2)))
