@@ -72,7 +72,8 @@ def test_interrupt_inside_the_segment_loop_keeps_the_segments_done(paper_system,
     from dptco_sym.errors import Interrupted
 
     calls = {"n": 0}
-    real = sim._accumulate
+    seg = importlib.import_module("dptco_sym.sim_segments")
+    real = seg._accumulate
 
     def accumulate(stats, new):
         calls["n"] += 1
@@ -80,7 +81,7 @@ def test_interrupt_inside_the_segment_loop_keeps_the_segments_done(paper_system,
             raise Interrupted(signal.SIGTERM)
         real(stats, new)
 
-    monkeypatch.setattr(sim, "_accumulate", accumulate)
+    monkeypatch.setattr(seg, "_accumulate", accumulate)
     settings = sim.SimulationSettings(segments=40, points_per_segment=4)
     with pytest.raises(Interrupted) as info:
         sim.simulate(paper_system, settings)

@@ -132,7 +132,7 @@ def test_integrator_never_steps_past_its_stop(paper_system):
             return ca.Function("g", [t, x], [ca.if_else(t > stop, np.nan, inner(t, x))])
     cl = Guarded(paper_system)
     out = _run_physical(cl, SimulationSettings(method="physical", physical_stop=0.5, segments=5), [])
-    assert out["failure"] is None and out["t"][-1] == pytest.approx(1.5)
+    assert out.failure is None and out.t[-1] == pytest.approx(1.5)
 
 
 def test_failure_keeps_partial_results_and_exits_1(tmp_path, paper_system):
@@ -240,9 +240,10 @@ def test_spectral_radius_bound_is_an_upper_bound_close_to_the_radius():
     assert 3e4 <= spectral_radius_bound(A) < 1.6 * np.abs(np.diag(A)).max()
 
 
-def test_adams_bdf_switch_uses_both_and_agrees_with_bdf(paper_system, paper_scaled):
-    """multistep auto (the default) runs Adams in the early, oscillating segments and BDF in the stiff late
-    ones; the trajectory is the BDF-only one to the integration tolerance, in fewer steps."""
+def test_adams_bdf_switch_uses_both_and_agrees_with_bdf(paper_system):
+    """multistep auto (CVODES alone, explicit off) runs Adams in the early, oscillating segments and BDF in the
+    stiff late ones; the trajectory is the BDF-only one to the integration tolerance, in fewer steps."""
+    paper_scaled = simulate(paper_system, SimulationSettings(explicit="off"), t_eval=T_EVAL)
     bdf = simulate(paper_system, SimulationSettings(multistep="bdf"), t_eval=T_EVAL)
     n_adams = paper_scaled.stats["adams_segments"]
     assert 3 <= n_adams <= 40   # of about 80 segments
