@@ -202,6 +202,8 @@ def scipy_run(system, method: str, rtol: float, atol: float, stops: list[float])
 
 def bench_workprecision(quick: bool) -> dict:
     """Wall time against the relative error of ybar - z* at checkpoints approaching T, in one process."""
+    from wp_default import TO_0995, default_integration_to
+
     from dptco_sym.errors import ComputationError
     from dptco_sym.scenario import load_scenario
     from dptco_sym.simulate import SimulationSettings, simulate
@@ -214,7 +216,7 @@ def bench_workprecision(quick: bool) -> dict:
     tight = dict(t_end=T, rtol=1e-12, atol=1e-14, max_num_steps=2_000_000)
     ref = simulate(system, SimulationSettings(multistep="bdf", **tight), t_eval=cps)
     ref_err = {t: ref.ybar_error[ref.at(t)] for t in cps}
-    check = simulate(system, SimulationSettings(multistep="adams", **tight), t_eval=cps)
+    check = simulate(system, SimulationSettings(multistep="adams", explicit="off", **tight), t_eval=cps)
     cross = {repr(t): _rel(check.ybar_error[check.at(t)], ref_err[t]) for t in cps}
     print(f"  reference cross-check (Adams vs BDF at rtol 1e-12): {cross}", flush=True)
     rows = []
@@ -244,12 +246,14 @@ def bench_workprecision(quick: bool) -> dict:
     project("project default", SimulationSettings.from_scenario(sc))   # second call: warm
     project("project default, compiled (--jit)", SimulationSettings.from_scenario(sc, jit=True))   # compiles
     project("project default, compiled (--jit)", SimulationSettings.from_scenario(sc, jit=True))   # cached
+    r = default_integration_to(system, sc, T - 1e-2, cps, ref_err)   # integration only, as RK4 below
+    add(TO_0995, "rtol 1e-10", r["wall_s"], r["errors"], {k: v for k, v in r.items() if k not in ("wall_s", "errors")})
     rtols = [1e-8, 1e-10] if quick else [1e-7, 1e-8, 1e-9, 1e-10, 1e-11]
-    for rtol in rtols:
-        project("scaled, Adams/BDF switch (auto)", SimulationSettings(t_end=T, rtol=rtol, atol=rtol * 1e-2))
-    for rtol in rtols:
-        project("scaled, BDF only (previous default)", SimulationSettings(t_end=T, rtol=rtol, atol=rtol * 1e-2,
-                                                                          multistep="bdf"))
+    for label, kw in (("scaled, DOP853 then CVODES (default method)", {}),
+                      ("scaled, Adams/BDF switch (previous default)", {"explicit": "off"}),
+                      ("scaled, BDF only", {"multistep": "bdf"})):
+        for rtol in rtols:
+            project(label, SimulationSettings(t_end=T, rtol=rtol, atol=rtol * 1e-2, **kw))
     # RK4 as one compiled mapaccum, integration only, to 0.995 T = T - 1e-2
     for h in ([1e-5] if quick else [2e-5, 1e-5, 5e-6]):
         r = rk4_mapaccum_run(system, h, cps[:2])
@@ -280,9 +284,14 @@ def bench_workprecision(quick: bool) -> dict:
             _res_errors(res, ref_err), {"cpu_s": time.process_time() - c0, "nsteps": int(res.stats.get("nsteps", 0)),
                                          "failure": failure, "rtol": rtol,
                                          "reached_T_minus": float(T - res.t[res.pre_T][-1])})
-    return {"rows": rows, "checkpoints": [repr(t) for t in cps], "reference": "scaled, BDF, rtol 1e-12, atol 1e-14",
+    from wp_default import targets
+
+    out = {"rows": rows, "checkpoints": [repr(t) for t in cps], "reference": "scaled, BDF, rtol 1e-12, atol 1e-14",
             "cross_check": {"method": "scaled, Adams, rtol 1e-12, atol 1e-14", "relative_difference": cross},
             "load_average": {"start": load_start, "end": os.getloadavg()}}
+    out["targets"] = targets(out)
+    print(f"  targets: {out['targets']}", flush=True)
+    return out
 
 
 # ------------------------------------------------------------------ scaling
@@ -583,6 +592,8 @@ def wp_figure(r: dict, path: Path) -> None:
 
 
 def wp_markdown(r: dict) -> list[str]:
+    from wp_default import TO_0995
+
     cps = r["checkpoints"]
     T = 2.0
     head = " | ".join(f"T - {T - float(c):.0e}" if float(c) > 1.95 else "0.95 T" for c in cps)
@@ -597,7 +608,9 @@ def wp_markdown(r: dict) -> list[str]:
          "unstable near T - 4.6e-3), SciPy and diffrax at T - 1e-3 or where they stop. RK4 is one compiled "
          "CasADi `mapaccum` over the step and only its integration calls are timed; diffrax is timed on its "
          "second (compiled) solve, its JAX compilation is given apart. The project rows include everything "
-         "simulate() does (building the loop, the integration, the free motion after T for the default).", "",
+         "simulate() does (building the loop, the integration, the free motion after T for the default), except "
+         f"'{TO_0995}': the default's own segment loop from t0 to 0.995 T, timed like RK4 (integration only; "
+         "the loop and its integrators built before).", "",
          "![work-precision](work_precision.png)", "",
          f"| method | setting | CPU [s] | wall [s] | steps | {head} | outcome |",
          "|---|---|---|---|---|" + "---|" * len(cps) + "---|"]
@@ -608,30 +621,9 @@ def wp_markdown(r: dict) -> list[str]:
         outcome = "ok" if not row.get("failure") else str(row["failure"]).split(":")[0][:60]
         L.append(f"| {row['method']} | {row['setting']}{extra} | {_cpu(row):.3g} | {row['wall_s']:.3g} | "
                  f"{'-' if steps is None else steps} | {errs} | {outcome} |")
-    d = _wp_default(r)
-    groups = _wp_groups(r)
-    cp3 = next((c for c in cps if abs(float(c) - (T - 1e-3)) < 1e-12), None)
-    phys = [row for row in groups.get("plain CVODES (physical t, BDF, compiled)", []) if cp3 in row["errors"]]
-    rk4 = [row for row in groups.get("RK4 (compiled mapaccum, integration only)", []) if row.get("h") == 1e-5]
-    L += ["", "### The default against the two targets", ""]
-    if phys and cp3 in d["errors"]:
-        best = min(phys, key=lambda row: row["errors"][cp3])
-        verdict = "more accurate" if d["errors"][cp3] < best["errors"][cp3] else "NOT more accurate"
-        L.append(f"- At T - 1e-3 the default's error is {d['errors'][cp3]:.1e}; the most accurate plain-CVODES "
-                 f"setting there ({best['setting']}) has {best['errors'][cp3]:.1e}: the default is **{verdict}** "
-                 "than every plain-CVODES setting.")
-    if rk4:
-        k = rk4[0]
-        ratio = _cpu(k) / _cpu(d)
-        acc = all(d["errors"].get(c, np.inf) <= e for c, e in k["errors"].items())
-        L.append(f"- RK4 at h = 1e-5 to 0.995 T takes {_cpu(k):.3g} s CPU (integration only) against the "
-                 f"default's {_cpu(d):.3g} s (the whole run to t_end): **{ratio:.1f}x**, "
-                 + ("at equal or better accuracy at both checkpoints."
-                    if acc else "and the default is less accurate at "
-                    + ", ".join(f"{_cp_label(c)} ({d['errors'].get(c, float('nan')):.1e} against {e:.1e})"
-                                for c, e in k["errors"].items() if d["errors"].get(c, np.inf) > e)
-                    + ", more accurate at the others.")
-                 + (" The 10x target is not met." if ratio < 10 else " The 10x target is met."))
+    from wp_default import targets_markdown
+
+    L += targets_markdown(r)
     L += ["", "### Ratios at matched accuracy", "",
           "For each peer and checkpoint: the cheapest setting of the peer whose error there is at most the "
           "default's, and its CPU time over the default's (the default: `dptco simulate examples/paper.toml`, "

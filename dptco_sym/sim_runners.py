@@ -15,10 +15,10 @@ from .sim_types import PreTRun, SimulationSettings
 S_CAP = 1e12  #: largest mu-clock value integrated (s has no useful relative precision beyond)
 
 
-def _run_scaled(cl: ClosedLoop, settings: SimulationSettings, t_eval_pre) -> PreTRun:
-    sch, g = cl.system.schedule, cl.gains
-    T_end = sch.T + sch.t0
-    X0 = cl.scaled_from_physical(sch.t0, cl.initial_physical())
+def scaled_bounds(cl: ClosedLoop, settings: SimulationSettings, t_eval_pre) -> tuple[np.ndarray, float, bool]:
+    """The scaled run's segment boundaries in s (every t_eval time among them), the remaining time where it
+    stops, and whether the mu-clock cap S_CAP moved that stop."""
+    sch = cl.system.schedule
     # aim 0.1 % past the requested distance: ell is integrated, so the reached remaining time
     # tau(ell) carries the integrator's relative error and must not land just short of it
     tau_stop = 0.999 * settings.closest
@@ -42,15 +42,33 @@ def _run_scaled(cl: ClosedLoop, settings: SimulationSettings, t_eval_pre) -> Pre
                             sch.T - np.linspace(0.0, sch.T, settings.segments + 1)[1:-1]])
     tau_b = tau_b[(tau_b > tau_stop) & (tau_b < sch.T)]
     bounds = _segments(0.0, s_stop, s_user + [float(x) for x in sch.s_of_remaining(tau_b)], settings.segments)
+    return bounds, tau_stop, capped
+
+
+def scaled_segment_runner(cl: ClosedLoop, settings: SimulationSettings):
+    """``run(X0, bounds)``: the scaled method's segment loop (the integrator is built once, here)."""
+    sch = cl.system.schedule
     K = settings.points_per_segment
     F = scaled_integrator(cl, settings, np.linspace(0, 1, K + 1)[1:])
     ell_slice = cl.layout.scaled_slices()["ell"]
+
     def where(a, b, x):
         return (f"in the mu-clock segment s in [{a:.6g}, {b:.6g}] "
-                                 f"(T - t = {float(sch.tau_from_ell(x[ell_slice][0])):.3g})")
-    s_arr, Xarr, stats, failure = _segment_loop(F, X0, bounds, K, lambda a, b: b - a, where, "scaled",
-                                                settings, "scaled",
-                                                scale=_norm_scale if settings.atol_norm else _unit_scale)
+                f"(T - t = {float(sch.tau_from_ell(x[ell_slice][0])):.3g})")
+
+    def run(X0: np.ndarray, bounds: np.ndarray):
+        return _segment_loop(F, X0, bounds, K, lambda a, b: b - a, where, "scaled", settings, "scaled",
+                             scale=_norm_scale if settings.atol_norm else _unit_scale)
+    return run
+
+
+def _run_scaled(cl: ClosedLoop, settings: SimulationSettings, t_eval_pre) -> PreTRun:
+    sch, g = cl.system.schedule, cl.gains
+    T_end = sch.T + sch.t0
+    X0 = cl.scaled_from_physical(sch.t0, cl.initial_physical())
+    bounds, tau_stop, capped = scaled_bounds(cl, settings, t_eval_pre)
+    s_user = [float(sch.s_of_t(t)) for t in t_eval_pre]
+    s_arr, Xarr, stats, failure = scaled_segment_runner(cl, settings)(X0, bounds)
     conv = cl.physical_from_scaled.map(len(Xarr))
     rem, varpi, v, y, qdot, tau, th = (np.asarray(a).T for a in conv(Xarr.T))
     rem = rem.ravel()

@@ -51,7 +51,16 @@ from .sim_cvodes import (  # noqa: F401
     scaled_segment_rhs,
 )
 from .sim_rk4 import _rk4_functions, _run_rk4  # noqa: F401
-from .sim_runners import S_CAP, _physical_arrays, _physical_segments, _run_free, _run_physical, _run_scaled  # noqa: F401
+from .sim_runners import (  # noqa: F401
+    S_CAP,
+    _physical_arrays,
+    _physical_segments,
+    _run_free,
+    _run_physical,
+    _run_scaled,
+    scaled_bounds,
+    scaled_segment_runner,
+)
 from .sim_segments import _accumulate, _readable, _segment_loop, _segments, _stop_on_interrupt  # noqa: F401
 from .sim_switch import (  # noqa: F401
     ADAMS_MAX_H_RHO,
