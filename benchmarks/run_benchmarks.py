@@ -238,7 +238,8 @@ def bench_workprecision(quick: bool) -> dict:
         wall, cpu = time.perf_counter() - t0, time.process_time() - c0
         add(label, f"rtol {settings.rtol:g}", wall, _res_errors(res, ref_err),
             {"cpu_s": cpu, "nsteps": int(res.stats.get("nsteps", 0)), "njevals": int(res.stats.get("njevals", 0)),
-             "adams_segments": res.stats.get("adams_segments"), "failure": failure, "rtol": settings.rtol,
+             "adams_segments": res.stats.get("adams_segments"), "dop853_segments": res.stats.get("dop853_segments"),
+             "failure": failure, "rtol": settings.rtol,
              "t_end": settings.t_end})
 
     # the default run exactly as `dptco simulate examples/paper.toml` makes it (to t_end = 5 s)

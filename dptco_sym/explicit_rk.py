@@ -24,6 +24,7 @@ import casadi as ca
 import numpy as np
 from scipy.integrate._ivp import dop853_coefficients as _dop
 
+from .errors import ComputationError
 from .jit import CFLAGS, _library, cache_dir
 
 SAFETY, MIN_FACTOR, MAX_FACTOR = 0.9, 0.2, 10.0   #: Hairer's DOP853 controller (as SciPy's)
@@ -38,10 +39,37 @@ STIFF_BUDGET = 500   #: a stiffness-limited segment is handed over once it has t
 N_CARRIED = 9                                    #: carried scalars besides Y and F
 
 
+def lift_constants(f: ca.Function) -> tuple[ca.Function, np.ndarray]:
+    """``f(x, p)`` (SX, dense inputs and output) rebuilt instruction by instruction with every numeric constant
+    replaced by an entry of a third input ``c``; returns it and the constants. The generated code then depends
+    on the expression's structure only: closed loops that differ in gains, model parameters or z* (a gain
+    sweep, a frontier bisection) share one compiled library."""
+    ins = [ca.SX.sym(f"in{k}", f.sparsity_in(k)) for k in range(f.n_in())]
+    n_const = sum(f.instruction_id(k) == ca.OP_CONST for k in range(f.n_instructions()))
+    c = ca.SX.sym("c", n_const)
+    consts: list[float] = []
+    w: dict[int, ca.SX] = {}
+    out = [ca.SX(0, 1)] * f.nnz_out(0)
+    for k in range(f.n_instructions()):
+        op, i, o = f.instruction_id(k), f.instruction_input(k), f.instruction_output(k)
+        if op == ca.OP_CONST:
+            w[o[0]] = c[len(consts)]
+            consts.append(float(f.instruction_constant(k)))
+        elif op == ca.OP_INPUT:
+            w[o[0]] = ins[i[0]][i[1]]
+        elif op == ca.OP_OUTPUT:
+            out[o[1]] = w[i[0]]
+        else:
+            w[o[0]] = ca.SX.binary(op, w[i[0]], w[i[1]]) if len(i) == 2 else ca.SX.unary(op, w[i[0]])
+    lifted = ca.Function(f.name() + "_lifted", [*ins, c], [ca.vertcat(*out)], {"never_inline": True})
+    return lifted, np.array(consts)
+
+
 def _attempt(f: ca.Function, nx: int, n_out: int) -> ca.Function:
-    """One attempted DOP853 step of ``dY/dsigma = f(Y, p)`` towards the next of ``n_out`` output points."""
+    """One attempted DOP853 step of ``dY/dsigma = f(Y, p, c)`` towards the next of ``n_out`` output points."""
     z, targets, p, tol = ca.SX.sym("z", 2 * nx + N_CARRIED), ca.SX.sym("targets", n_out), ca.SX.sym("p", 2), \
         ca.SX.sym("tol", 2)
+    c = ca.SX.sym("c", f.size1_in(2))
     Y, sigma, h_prop, F = z[:nx], z[nx], z[nx + 1], z[nx + 2:2 * nx + 2]
     idx, n_acc, n_rej, rejected, failed, n_stiff, n_nonstiff = (z[2 * nx + 2 + k] for k in range(7))
     done = ca.logic_or(idx > n_out - 0.5, failed > 0.5)
@@ -51,9 +79,9 @@ def _attempt(f: ca.Function, nx: int, n_out: int) -> ca.Function:
     stages = [F]
     for i in range(1, N_STAGES):
         Y_stage = Y + h * ca.mtimes(ca.horzcat(*stages), ca.DM(_dop.A[i, :i]))
-        stages.append(f(Y_stage, p))
+        stages.append(f(Y_stage, p, c))
     Y_new = Y + h * ca.mtimes(ca.horzcat(*stages), ca.DM(_dop.B))
-    F_new = f(Y_new, p)
+    F_new = f(Y_new, p, c)
     Kall = ca.horzcat(*stages, F_new)
     scale = tol[1] + tol[0] * ca.fmax(ca.fabs(Y), ca.fabs(Y_new))
     e5 = ca.sumsqr(ca.mtimes(Kall, ca.DM(_dop.E5)) / scale)
@@ -87,7 +115,8 @@ def _attempt(f: ca.Function, nx: int, n_out: int) -> ca.Function:
         n_rej + ca.logic_and(ca.logic_not(accept), ca.logic_not(done)),
         ca.if_else(accept, 0.0, ca.if_else(done, rejected, 1.0)), ca.logic_or(failed > 0.5, fail_now),
         n_stiff_next, n_nonstiff_next)
-    return ca.Function("dop853_attempt", [z, targets, p, tol], [z_next], ["z", "targets", "p", "tol"], ["z_next"])
+    return ca.Function("dop853_attempt", [z, targets, p, tol, c], [z_next], ["z", "targets", "p", "tol", "c"],
+                       ["z_next"])
 
 
 class CompiledDOP853:
@@ -106,8 +135,13 @@ class CompiledDOP853:
         self.grid = np.asarray(grid, float)
         self.tol = np.array([rtol, atol])
         self.max_num_steps = max_num_steps
+        lifted, self.consts = lift_constants(f)
+        probe = np.linspace(0.5, 1.5, self.nx)
+        if not np.allclose(np.asarray(lifted(probe, [1.0, 1.0], self.consts)), np.asarray(f(probe, [1.0, 1.0])),
+                           rtol=1e-14, atol=1e-300, equal_nan=True):
+            raise ComputationError("DOP853: the vector field with lifted constants differs from the original")
         self.chunks = {n: _Buffered(ext, 2 * self.nx + N_CARRIED, n, self)
-                       for n, ext in _compiled_chunks(f, len(self.grid), compiler).items()}
+                       for n, ext in _compiled_chunks(lifted, len(self.grid), compiler).items()}
         self.h_outer: float | None = None   #: last proposed step in the un-normalised variable
         self._stats: dict = {}
 
@@ -157,7 +191,7 @@ class CompiledDOP853:
 
 def _compiled_chunks(f: ca.Function, n_out: int, compiler: str | None) -> dict[int, ca.Function]:
     """The compiled chunk functions ``dop853_chunk<n>`` (n attempts each), from the cache when present.
-    The key hashes the vector field, this module's source (which generates the step), the output count,
+    The key hashes the (constant-free) vector field, this module's source (which generates the step), the output count,
     the CasADi version and the compiler flags, so the step's symbolic graph is only built on a miss."""
     h = hashlib.sha256(f.serialize().encode())
     h.update(Path(__file__).read_bytes())
@@ -190,7 +224,8 @@ class _Buffered:
         self.out = np.zeros((n, nz))   # column j of the (nz, n) result is row j here
         self.fun = fun
         self.buf, self.eval = fun.buffer()
-        for k, a in enumerate((self.z, self.targets, self.p, self.tol)):
+        self.consts = owner.consts.copy()
+        for k, a in enumerate((self.z, self.targets, self.p, self.tol, self.consts)):
             self.buf.set_arg(k, memoryview(a))
         self.buf.set_res(0, memoryview(self.out))
 

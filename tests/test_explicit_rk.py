@@ -78,3 +78,28 @@ def test_explicit_settings_are_checked():
         SimulationSettings(explicit="dop5")
     with pytest.raises(SettingError, match="explicit_tol_factor"):
         SimulationSettings(explicit_tol_factor=0.5)
+
+
+def test_lifted_constants_reproduce_the_vector_field_and_share_the_library():
+    """The constant-free rebuild equals the original at random points, and two loops that differ only in
+    their numbers (a gain scaled) give the same structure, hence one compiled library."""
+    from conftest import PAPER
+
+    from dptco_sym.closed_loop import ClosedLoop
+    from dptco_sym.explicit_rk import lift_constants
+    from dptco_sym.scenario import load_scenario
+    from dptco_sym.simulate import scaled_segment_rhs
+    from dptco_sym.system import build_system
+
+    system = build_system(load_scenario(PAPER))
+    rng = np.random.default_rng(3)
+    serial = []
+    for scale in (1.3, 2.0):
+        Xs, par, rhs = scaled_segment_rhs(ClosedLoop(system, system.gains.scaled(scale, ("k1", "k2"))))
+        f = ca.Function("seg", [Xs, par], [rhs])
+        lifted, consts = lift_constants(f)
+        for _ in range(5):
+            x, p = rng.uniform(-2, 2, Xs.numel()), rng.uniform(0.5, 2, 2)
+            np.testing.assert_allclose(np.asarray(lifted(x, p, consts)), np.asarray(f(x, p)), rtol=1e-13, atol=1e-13)
+        serial.append(lifted.serialize())
+    assert serial[0] == serial[1]
