@@ -2,18 +2,19 @@
 
 The scaled closed loop's early phase (the adaptation oscillation, docs/numerics.md) is not stiff:
 there the step is set by accuracy, and an explicit method of order 8 follows the oscillation with
-few steps and no Newton iterations. CVODES cannot be used for that, and a Python-level explicit
-solver spends ~100 us per step in the interpreter, so the step with its error control runs as
-compiled C: one attempted step (12 stages, first-same-as-last, the 5th- and 3rd-order error
-estimates and the step-size controller of Hairer's DOP853, coefficients from SciPy) is a CasADi
-function of a carried state, and ``mapaccum`` chains a fixed number of attempts into one call.
-Attempts after the segment's last output are no-ops; the chunk sizes keep those few.
+few steps and no Newton iterations. CVODES' Adams follows it too, but spends 10-12 us per step on
+the interpreted vector field and its own per-call overhead, and a Python-level explicit solver ~100 us,
+so the step with its error control runs as compiled C: one attempted step (12 stages,
+first-same-as-last, the 5th- and 3rd-order error estimates and the step-size controller of Hairer's
+DOP853, coefficients from SciPy) is a CasADi function of a carried state, and ``mapaccum`` chains
+a fixed number of attempts into one call. Attempts after the segment's last output are no-ops; the
+chunk sizes keep those few.
 
-The carried state is ``[Y, sigma, h, F, idx, n_acc, n_rej, rejected, failed, n_stiff, n_nonstiff]``: the state and its
-derivative ``F = f(Y)`` (reused as the next step's first stage), the position ``sigma`` in the
-normalised segment [0, 1], the proposed step, the index of the next output point, counters and
-flags. A step that would pass the next output point is shortened to land on it exactly, so every
-output is a step end (no interpolation), as with CVODES' outputs.
+The carried state is ``[Y, sigma, h, F, idx, n_acc, n_rej, rejected, failed, n_stiff, n_nonstiff]``:
+the state and its derivative ``F = f(Y)`` (reused as the next step's first stage), the position
+``sigma`` in the normalised segment [0, 1], the proposed step, the index of the next output point,
+counters and flags. A step that would pass the next output point is shortened to land on it
+exactly, so every output is a step end (no interpolation), as with CVODES' outputs.
 """
 from __future__ import annotations
 
