@@ -19,7 +19,7 @@ exactly, so every output is a step end (no interpolation), as with CVODES' outpu
 from __future__ import annotations
 
 import hashlib
-from pathlib import Path
+import inspect
 
 import casadi as ca
 import numpy as np
@@ -192,10 +192,13 @@ class CompiledDOP853:
 
 def _compiled_chunks(f: ca.Function, n_out: int, compiler: str | None) -> dict[int, ca.Function]:
     """The compiled chunk functions ``dop853_chunk<n>`` (n attempts each), from the cache when present.
-    The key hashes the (constant-free) vector field, this module's source (which generates the step), the output count,
-    the CasADi version and the compiler flags, so the step's symbolic graph is only built on a miss."""
+    The key hashes the (constant-free) vector field, the source and constants that generate the step, the
+    output count, the CasADi version and the compiler flags, so the step's symbolic graph is only built on a miss."""
     h = hashlib.sha256(f.serialize().encode())
-    h.update(Path(__file__).read_bytes())
+    h.update((inspect.getsource(_attempt) + inspect.getsource(_chunk)).encode())
+    h.update(repr((SAFETY, MIN_FACTOR, MAX_FACTOR, MIN_STEP, H_LAMBDA_CAP, CALM_STEPS, N_CARRIED)).encode())
+    for a in (_dop.A, _dop.B, _dop.E3, _dop.E5):
+        h.update(np.ascontiguousarray(a).tobytes())
     h.update(f"{n_out} {CHUNKS} {ca.__version__} {' '.join(CFLAGS)}".encode())
     key = h.hexdigest()[:24]
     names = [f"dop853_chunk{n}" for n in CHUNKS]
