@@ -33,7 +33,8 @@ ERROR_EXPONENT = -1.0 / 8.0                      #: error estimator of order 7
 CHUNKS = (256, 32, 4)                            #: attempts per compiled call (largest that fits first)
 N_STAGES = _dop.N_STAGES                         #: 12 stages per step (the 13th is the next step's first)
 MIN_STEP = 10 * np.finfo(float).eps              #: smallest step in sigma before the segment fails
-H_LAMBDA_CAP = 4.5   #: largest h |lambda| a step may take (DOP853's real stability interval ends near -6.1)
+STABILITY_H_LAMBDA = 6.1   #: DOP853's real stability interval ends near -6.1 (Hairer's stiffness threshold)
+H_LAMBDA_CAP = 4.5   #: h |lambda| of a step cut back from beyond that interval
 STIFF_STEPS, CALM_STEPS = 15, 6   #: counts of Hairer's stiffness test (as in DOP853's Fortran code)
 STIFF_BUDGET = 500   #: a stiffness-limited segment is handed over once it has taken this many attempts (at
                      #: h |lambda| ~ 6 that costs about what CVODES BDF spends on a late segment, docs/numerics.md)
@@ -97,14 +98,15 @@ def _attempt(f: ca.Function, nx: int, n_out: int) -> ca.Function:
     # a step shortened to land on an output keeps the unshortened proposal unless the error asks for less
     h_acc = ca.if_else(ca.logic_and(clamped, grow >= 1), h_prop, h * grow)
     # Hairer's estimate of h |lambda| (the last stage is at sigma + h like Y_new): h |F_new - K_12| / |Y_new - Y_12|.
-    # Damping cap: the next step keeps h |lambda| <= H_LAMBDA_CAP, where DOP853's amplification is small
-    # (|R(-4.5)| = 0.008), so the fast modes decay instead of holding errors at the tolerance level. A step
-    # where the cap binds is stiffness-limited; STIFF_STEPS of them in a row (up to CALM_STEPS others) count.
+    # Damping cap: a proposal past the stability interval (h |lambda| > 6.1) is cut to h |lambda| = H_LAMBDA_CAP,
+    # where DOP853's amplification is small (|R(-4.5)| = 0.008), so the fast modes decay instead of holding
+    # errors at the tolerance level. Such a step is stiffness-limited; STIFF_STEPS of them in a row (up to
+    # CALM_STEPS others) count.
     den = ca.sumsqr(Y_new - Y_stage)
     h_lambda = ca.if_else(den > 0, ca.fabs(h) * ca.sqrt(ca.sumsqr(F_new - stages[-1]) / ca.fmax(den, 1e-300)), 0.0)
-    h_cap = ca.if_else(h_lambda > 0, H_LAMBDA_CAP * ca.fabs(h) / ca.fmax(h_lambda, 1e-300), np.inf)
-    stiff_step = ca.logic_and(accept, h_cap < h_acc)
-    h_acc = ca.fmin(h_acc, h_cap)
+    per_lambda = ca.if_else(h_lambda > 0, ca.fabs(h) / ca.fmax(h_lambda, 1e-300), np.inf)   # 1 / |lambda|
+    stiff_step = ca.logic_and(accept, h_acc > STABILITY_H_LAMBDA * per_lambda)
+    h_acc = ca.if_else(stiff_step, H_LAMBDA_CAP * per_lambda, h_acc)
     calm_step = ca.logic_and(accept, ca.logic_not(stiff_step))
     n_nonstiff_next = ca.if_else(calm_step, n_nonstiff + 1, ca.if_else(stiff_step, 0.0, n_nonstiff))
     n_stiff_next = ca.if_else(stiff_step, n_stiff + 1, ca.if_else(n_nonstiff_next >= CALM_STEPS, 0.0, n_stiff))
@@ -196,7 +198,8 @@ def _compiled_chunks(f: ca.Function, n_out: int, compiler: str | None) -> dict[i
     output count, the CasADi version and the compiler flags, so the step's symbolic graph is only built on a miss."""
     h = hashlib.sha256(f.serialize().encode())
     h.update((inspect.getsource(_attempt) + inspect.getsource(_chunk)).encode())
-    h.update(repr((SAFETY, MIN_FACTOR, MAX_FACTOR, MIN_STEP, H_LAMBDA_CAP, CALM_STEPS, N_CARRIED)).encode())
+    consts = (SAFETY, MIN_FACTOR, MAX_FACTOR, MIN_STEP, STABILITY_H_LAMBDA, H_LAMBDA_CAP, CALM_STEPS, N_CARRIED)
+    h.update(repr(consts).encode())
     for a in (_dop.A, _dop.B, _dop.E3, _dop.E5):
         h.update(np.ascontiguousarray(a).tobytes())
     h.update(f"{n_out} {CHUNKS} {ca.__version__} {' '.join(CFLAGS)}".encode())
