@@ -148,4 +148,4 @@ def explicit_integrator(Xs, par, rhs, settings: SimulationSettings, grid: np.nda
     step calls (``never_inline``): the generated code holds it once, and gcc compiles it in seconds."""
     f = ca.Function("scaled_segment_rhs", [Xs, par], [rhs], {"never_inline": True})
     k = settings.explicit_tol_factor
-    return CompiledDOP853(f, grid, k * settings.rtol, settings.atol, settings.max_num_steps)
+    return CompiledDOP853(f, grid, k * settings.rtol, k * settings.atol, settings.max_num_steps)
