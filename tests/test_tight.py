@@ -15,7 +15,7 @@ import pytest
 import tomli_w
 from conftest import PAPER, run_cli
 
-from dptco_sym import tight
+from dptco_sym import tight, tight_matrices
 from dptco_sym.scenario import load_scenario
 from dptco_sym.system import build_system
 
@@ -51,7 +51,7 @@ def test_mapped_layer_matrices_match_closed_loop_jacobian(paper_system):
     x0[sl["ell"]] = 3.0
     Jv = np.array(J(x0))
     data = tight.tight_data(system)
-    A0, B0, _, _ = tight._mats(data, False)
+    A0, B0, _, _ = tight_matrices._mats(data, False)
     g = float(system.schedule.b_tilde)      # reciprocal schedule: mu_dot / mu^2 = 1/a everywhere
     n, gn = system.n, system.gains
     A_expect = np.kron(gn.iota * g * np.eye(2 * system.N) + gn.c * A0, np.eye(n))

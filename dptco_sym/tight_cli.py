@@ -1,0 +1,120 @@
+"""Tight certificate: the CLI verbs check-certificate, design --certificate tight and certify
+--certificate tight.
+"""
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+from .errors import ComputationError, ScenarioError
+from .system import NetworkedSystem
+from .tight_certificate import check_certificate, format_check, write_certificate
+from .tight_design import certificate_for_gains, design_tight
+
+
+# --------------------------------------------------------------- CLI verbs
+def _load(path: str) -> NetworkedSystem:
+    from .scenario import load_scenario
+    from .system import build_system
+
+    return build_system(load_scenario(path))
+
+
+def _print_json(doc) -> None:
+    from .jsonio import dumps
+
+    sys.stdout.write(dumps(doc) + "\n")
+
+
+def cmd_check_certificate(args) -> int:
+    """``dptco check-certificate SCENARIO CERT.json [--json]``: exit 0 if every inequality holds,
+    1 naming the first failing one, 2 on bad input."""
+    system = _load(args.scenario)
+    cert, notes = check_certificate(system, args.certificate)
+    if args.json:
+        doc = cert.to_dict(with_matrices=False)
+        doc["notes"] = list(cert.notes) + notes
+        doc["holds"] = cert.holds
+        _print_json(doc)
+    else:
+        print(format_check(cert, notes))
+    if not cert.holds:
+        d = next(d for d in cert.inequalities if not d["holds"])
+        print(f"failed: inequality {d['name']} does not hold (margin {d['margin']:.6g})", file=sys.stderr)
+        return 1
+    return 0
+
+
+def cmd_design_tight(args) -> int:
+    """``dptco design SCENARIO --certificate tight [--write OUT.toml] [--write-certificate CERT.json]``."""
+    from .cli import print_gains, write_designed_scenario
+
+    if args.certificate != "tight":
+        raise ScenarioError("<command line>", "--write-certificate", "--certificate tight as well "
+                            "(only the tight design writes a certificate)")
+    if args.iota is not None and args.iota <= 2.0:
+        raise ScenarioError("<command line>", "--iota", "a value > 2 (DC1)", args.iota)
+    if not 0 < args.margin < 10:
+        raise ScenarioError("<command line>", "--margin", "a relative margin in (0, 10)", args.margin)
+    if args.objective not in ("k2",):
+        raise ScenarioError("<command line>", "--objective", "k2 with --certificate tight", args.objective)
+    system = _load(args.scenario)
+    result = design_tight(system, margin=args.margin, iota=args.iota)
+    if args.write:
+        write_designed_scenario(system.scenario, result, args.write)
+    if getattr(args, "write_certificate", None):
+        write_certificate(result.certificate, args.write_certificate)
+    if args.json:
+        _print_json(result.to_dict())
+    else:
+        g = result.gains
+        print(f"Designed gains for {system.scenario.name} on the tight certificate "
+              f"(objective: smallest max k2, margin {args.margin})")
+        print_gains(g, f"c*_P = alpha_1 = {result.certificate.constants['c_star']:.6g}")
+        print(f"  search: {result.search['evaluations']} SDPs ({result.search['sdp']}), "
+              f"{result.search['wall_s']:.1f} s")
+        print()
+        print(format_check(result.certificate))
+        from .verify import verdict_lines, verify
+
+        print("the same gains under the closed-form DC1-DC4 (docs/certificate.md):")
+        for line in verdict_lines(verify(system, g)):
+            print(f"  {line}")
+        if args.write:
+            print(f"\nwrote {args.write}")
+        if getattr(args, "write_certificate", None):
+            print(f"wrote {args.write_certificate}")
+    return 0
+
+
+def cmd_certify_tight(args, system=None) -> int:
+    """``dptco certify SCENARIO --certificate tight``: certify's report with the frontier ratio
+    computed against the tight design instead of the default one."""
+    from .certify import GAIN_NAMES, certify, write_report
+
+    which = tuple(x.strip() for x in args.frontier_gains.split(",") if x.strip())
+    if not which or set(which) - set(GAIN_NAMES):
+        raise ScenarioError("<command line>", "--frontier-gains",
+                            f"a comma-separated subset of {', '.join(GAIN_NAMES)}", args.frontier_gains)
+    system = system or _load(args.scenario)
+    td = design_tight(system)
+    report = certify(system, frontier_gains=which, progress=not args.quiet and not args.json, designed=td.gains)
+    report.design = {"certificate": "tight", **td.to_dict()}
+    try:
+        own = certificate_for_gains(system, system.gains)
+        report.design["scenario_gains"] = {"verdict": own.verdict, "l1_l2": own.constants["l1_l2"]}
+    except ComputationError as exc:
+        report.design["scenario_gains"] = {"verdict": "no tight certificate", "reason": exc.reason}
+    if args.out:
+        write_report(report, system, Path(args.out))
+    if args.json:
+        _print_json(report.to_dict() | {"design": report.design})
+    else:
+        print(report.summary_text())
+        print(f"tight design: {td.certificate.verdict}; l1 l2 = {td.certificate.constants['l1_l2']:.4g}")
+        sg = report.design["scenario_gains"]
+        print(f"scenario gains on the tight certificate: {sg['verdict']}"
+              + (f", l1 l2 = {sg['l1_l2']:.4g}" if "l1_l2" in sg else f" ({sg['reason']})"))
+        if args.out:
+            print(f"report written to {Path(args.out) / 'report.md'}")
+    return 0
