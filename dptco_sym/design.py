@@ -25,6 +25,7 @@ import math
 import time
 from dataclasses import dataclass
 from fractions import Fraction
+from typing import ClassVar
 
 import casadi as ca
 import numpy as np
@@ -32,14 +33,20 @@ import numpy as np
 from .errors import ComputationError
 from .solvers import ipopt_options
 from .system import Gains
-from .verify import DCBounds, ProblemConstants, Verification, verify_gains
+from .verify import CONDITIONS, DCBounds, ProblemConstants, Verification, verify_gains
 
 OBJECTIVES = ("k2", "k1", "sigma", "c")
+CERTIFICATES = ("paper", "tight")   #: design on the closed-form DC1-DC4 or on the tight LMI certificate
 
 
 @dataclass(frozen=True)
 class DesignSettings:
-    """Settings of :func:`design_gains`."""
+    """Settings of :func:`design_gains`; the choices of ``objective`` and ``conditions`` are the
+    class-level tuples OBJECTIVES and CONDITIONS (the CLI reads its choices and defaults here)."""
+
+    OBJECTIVES: ClassVar[tuple[str, ...]] = OBJECTIVES
+    CONDITIONS: ClassVar[tuple[str, ...]] = CONDITIONS
+    CERTIFICATES: ClassVar[tuple[str, ...]] = CERTIFICATES
 
     margin: float = 0.01      #: relative margin on every strict inequality
     objective: str = "k2"     #: one of OBJECTIVES

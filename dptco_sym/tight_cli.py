@@ -6,30 +6,17 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
+from .cli_commands import _load, _print_json
 from .errors import ComputationError, ScenarioError
-from .system import NetworkedSystem
 from .tight_certificate import check_certificate, format_check, write_certificate
 from .tight_design import certificate_for_gains, design_tight
 
 
 # --------------------------------------------------------------- CLI verbs
-def _load(path: str) -> NetworkedSystem:
-    from .scenario import load_scenario
-    from .system import build_system
-
-    return build_system(load_scenario(path))
-
-
-def _print_json(doc) -> None:
-    from .jsonio import dumps
-
-    sys.stdout.write(dumps(doc) + "\n")
-
-
 def cmd_check_certificate(args) -> int:
     """``dptco check-certificate SCENARIO CERT.json [--json]``: exit 0 if every inequality holds,
     1 naming the first failing one, 2 on bad input."""
-    system = _load(args.scenario)
+    system = _load(args)
     cert, notes = check_certificate(system, args.certificate)
     if args.json:
         doc = cert.to_dict(with_matrices=False)
@@ -47,18 +34,15 @@ def cmd_check_certificate(args) -> int:
 
 def cmd_design_tight(args) -> int:
     """``dptco design SCENARIO --certificate tight [--write OUT.toml] [--write-certificate CERT.json]``."""
-    from .cli import print_gains, write_designed_scenario
+    from .cli_commands import print_gains, write_designed_scenario
 
     if args.certificate != "tight":
         raise ScenarioError("<command line>", "--write-certificate", "--certificate tight as well "
                             "(only the tight design writes a certificate)")
-    if args.iota is not None and args.iota <= 2.0:
-        raise ScenarioError("<command line>", "--iota", "a value > 2 (DC1)", args.iota)
-    if not 0 < args.margin < 10:
-        raise ScenarioError("<command line>", "--margin", "a relative margin in (0, 10)", args.margin)
+    # --iota and --margin are range-checked by validate_args before any verb runs
     if args.objective not in ("k2",):
         raise ScenarioError("<command line>", "--objective", "k2 with --certificate tight", args.objective)
-    system = _load(args.scenario)
+    system = _load(args)
     result = design_tight(system, margin=args.margin, iota=args.iota)
     if args.write:
         write_designed_scenario(system.scenario, result, args.write)
@@ -96,7 +80,7 @@ def cmd_certify_tight(args, system=None) -> int:
     if not which or set(which) - set(GAIN_NAMES):
         raise ScenarioError("<command line>", "--frontier-gains",
                             f"a comma-separated subset of {', '.join(GAIN_NAMES)}", args.frontier_gains)
-    system = system or _load(args.scenario)
+    system = system or _load(args)
     td = design_tight(system)
     report = certify(system, frontier_gains=which, progress=not args.quiet and not args.json, designed=td.gains)
     report.design = {"certificate": "tight", **td.to_dict()}
