@@ -21,30 +21,10 @@ import types as _types
 
 __version__ = "0.1.0"
 
-from .api import (
-    SimulationResult,
-    Status,
-    certify,
-    design,
-    load,
-    load_result,
-    regressor,
-    simulate,
-    verify,
-)
+from .api import *  # noqa: F403 - the functions and result types of the Python interface
+from .api import __all__ as _api_all
 
-__all__ = [
-    "SimulationResult",
-    "Status",
-    "__version__",
-    "certify",
-    "design",
-    "load",
-    "load_result",
-    "regressor",
-    "simulate",
-    "verify",
-]
+__all__ = sorted([*_api_all, "__version__"])
 
 
 class _Package(_types.ModuleType):

@@ -19,9 +19,9 @@ Z_STAR = np.array([-1.0 / 12.0, -1.0 / 6.0])
 
 
 def test_doctests_of_the_api_and_the_package_run():
-    from dptco_sym import api, batch
+    from dptco_sym import api, api_result, batch
 
-    for module in (api, batch, dptco_sym):
+    for module in (api, api_result, batch, dptco_sym):
         res = doctest.testmod(module, optionflags=doctest.ELLIPSIS | doctest.NORMALIZE_WHITESPACE)
         assert res.attempted > 0 and res.failed == 0, module.__name__
 
