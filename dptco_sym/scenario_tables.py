@@ -3,6 +3,7 @@ state and simulation.
 """
 from __future__ import annotations
 
+import dataclasses
 import math
 
 from .scenario_limits import GAIN_MAX, LIMITS, MAX_AGENTS, MAX_EDGES, _fmt_bytes, memory_estimate_bytes
@@ -18,9 +19,9 @@ from .scenario_types import (
     NetworkSpec,
     ObjectiveSpec,
     Rows,
-    ScheduleSpec,
     SimulationSpec,
 )
+from .schedule import Schedule
 
 
 # ---------------------------------------------------------------------------
@@ -121,7 +122,7 @@ def _objective(root: _Table, n_agents: int, n: int) -> ObjectiveSpec:
     return ObjectiveSpec(kind, source, s1, s2, formation, offsets)
 
 
-def _schedule(root: _Table) -> ScheduleSpec:
+def _schedule(root: _Table) -> Schedule:
     t = root.sub("schedule", ("kind", "a", "m", "T", "t0"))
     kind = t.choice("kind", SCHEDULE_KINDS)
     T = t.number("T", lo=0.0, lo_open=True, hi=LIMITS["T"])
@@ -130,9 +131,10 @@ def _schedule(root: _Table) -> ScheduleSpec:
         raise t.err("a", "'a' only with kind = 'reciprocal'")
     if kind != "power" and t.has("m"):
         raise t.err("m", "'m' only with kind = 'power'")
-    a = t.number("a", lo=0.0, lo_open=True, hi=LIMITS["a"]) if kind == "reciprocal" else 10.0
-    m = t.number("m", lo=1.0, hi=LIMITS["m"]) if kind == "power" else 1.0
-    return ScheduleSpec(kind, T, t0, a, m)
+    default = {f.name: f.default for f in dataclasses.fields(Schedule)}
+    a = t.number("a", lo=0.0, lo_open=True, hi=LIMITS["a"]) if kind == "reciprocal" else default["a"]
+    m = t.number("m", lo=1.0, hi=LIMITS["m"]) if kind == "power" else default["m"]
+    return Schedule(kind, T, t0, a, m)
 
 
 def _gains(root: _Table, n_agents: int) -> GainSpec:
@@ -163,7 +165,7 @@ def _initial(root: _Table, n_agents: int, n: int, p: int, offsets: Rows) -> Init
     return InitialSpec(y, qdot, v, theta_hat, varpi)
 
 
-def _simulation(root: _Table, schedule: ScheduleSpec) -> SimulationSpec:
+def _simulation(root: _Table, schedule: Schedule) -> SimulationSpec:
     t = root.sub("simulation", ("t_end", "rtol", "atol", "closest"))
     T_end = schedule.T + schedule.t0
     t_end = t.number("t_end", lo=T_end, hi=T_end + 1e6)

@@ -4,13 +4,15 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
+from .schedule import Schedule
+
 GRAPH_KINDS = ("cycle", "path", "star", "complete")
 
 
 MODEL_KINDS = ("two_link", "custom", "planar_arm")
 
 
-SCHEDULE_KINDS = ("reciprocal", "power", "exp")
+SCHEDULE_KINDS = Schedule.KINDS
 
 
 FORMATIONS = ("hexagon", "polygon", "none")
@@ -74,15 +76,8 @@ class ObjectiveSpec:
     offsets: Rows
 
 
-@dataclass(frozen=True)
-class ScheduleSpec:
-    """A class K_T gain mu(t) (Definition 1)."""
-
-    kind: str
-    T: float
-    t0: float = 0.0
-    a: float = 10.0
-    m: float = 1.0
+#: the [schedule] table is read straight into the schedule it describes (one class, one set of defaults)
+ScheduleSpec = Schedule
 
 
 @dataclass(frozen=True)
@@ -126,7 +121,7 @@ class Scenario:
     network: NetworkSpec
     model: ModelSpec
     objective: ObjectiveSpec
-    schedule: ScheduleSpec
+    schedule: Schedule
     gains: GainSpec
     initial: InitialSpec
     simulation: SimulationSpec

@@ -11,8 +11,10 @@ All are derived symbolically from the one expression of mu, not typed in.
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from functools import cached_property
+from typing import ClassVar
 
 import numpy as np
 import sympy as sp
@@ -27,11 +29,25 @@ _ell = sp.Symbol("ell", positive=True)   # ln mu
 class Schedule:
     """mu(t) on [t0, T + t0): ``reciprocal`` a/(T+t0-t), ``power`` (T/(T+t0-t))^m, ``exp`` exp(1/(T+t0-t))."""
 
+    KINDS: ClassVar[tuple[str, ...]] = ("reciprocal", "power", "exp")
+
     kind: str
     T: float
     t0: float = 0.0
     a: float = 10.0
     m: float = 1.0
+
+    def __post_init__(self):
+        from .errors import SettingError
+
+        if self.kind not in self.KINDS:
+            raise SettingError("kind", f"one of {', '.join(self.KINDS)}", self.kind, where="schedule")
+        for name, lo in (("T", 0.0), ("a", 0.0), ("m", 0.0)):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or not v > lo:
+                raise SettingError(name, "a finite number > 0", v, where="schedule")
+        if isinstance(self.t0, bool) or not isinstance(self.t0, (int, float)) or not math.isfinite(self.t0):
+            raise SettingError("t0", "a finite start time", self.t0, where="schedule")
 
     # --------------------------------------------------------- symbolic core
     @cached_property
@@ -187,4 +203,6 @@ class Schedule:
 
 
 def schedule_from_spec(spec) -> Schedule:
-    return Schedule(spec.kind, spec.T, spec.t0, spec.a, spec.m)
+    """The schedule of a scenario's [schedule] table (already a :class:`Schedule`), or of any
+    object with its fields kind, T, t0, a and m."""
+    return spec if isinstance(spec, Schedule) else Schedule(spec.kind, spec.T, spec.t0, spec.a, spec.m)
