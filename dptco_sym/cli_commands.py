@@ -85,20 +85,31 @@ def cmd_design(args) -> int:
     settings = DesignSettings(margin=args.margin, objective=args.objective, iota=args.iota,
                               k2_cap=args.k2_cap, conditions=args.conditions)
     result = design_gains(problem_constants(system), settings)
+
+    def body():
+        print(f"  Ipopt: {result.solver['status']} in {result.solver['iterations']} iterations")
+        print()
+        print(format_table(result.verification))
+
+    return emit_design(args, system, result,
+                       f"Designed gains for {system.scenario.name} (objective: smallest max {args.objective}, "
+                       f"margin {args.margin}, on the {args.conditions} conditions)",
+                       f"c* = {result.c_star:.10g}", body)
+
+
+def emit_design(args, system, result, header: str, c_note: str, body) -> int:
+    """Write ``--write`` (the scenario with the designed gains), then print the JSON document or the
+    readable report: ``header``, the gains (c with ``c_note``), ``body()`` and the file written."""
     if args.write:
         write_designed_scenario(system.scenario, result, args.write)
     if args.json:
         _print_json(result.to_dict())
-    else:
-        g = result.gains
-        print(f"Designed gains for {system.scenario.name} (objective: smallest max {args.objective}, margin "
-              f"{args.margin}, on the {args.conditions} conditions)")
-        print_gains(g, f"c* = {result.c_star:.10g}")
-        print(f"  Ipopt: {result.solver['status']} in {result.solver['iterations']} iterations")
-        print()
-        print(format_table(result.verification))
-        if args.write:
-            print(f"\nwrote {args.write}")
+        return 0
+    print(header)
+    print_gains(result.gains, c_note)
+    body()
+    if args.write:
+        print(f"\nwrote {args.write}")
     return 0
 
 

@@ -9,16 +9,7 @@ import inspect
 import sys
 
 from . import __version__
-from .cli_commands import (
-    cmd_batch,
-    cmd_certify,
-    cmd_check_certificate,
-    cmd_design,
-    cmd_regressor,
-    cmd_reproduce,
-    cmd_simulate,
-    cmd_verify,
-)
+from . import cli_commands as cmd
 
 DEFAULT_RUNS = 10   #: batch --runs
 JSON_HELP = "print one JSON document on stdout (keys: docs/cli.md; default: a readable table)"
@@ -35,8 +26,15 @@ class _HelpFormatter(argparse.ArgumentDefaultsHelpFormatter):
         return super()._get_help_string(action)
 
 
-def _parser(sub, name: str, help: str, description: str):
-    return sub.add_parser(name, help=help, description=description, formatter_class=_HelpFormatter)
+def _parser(sub, name: str, help: str, description: str, func, scenario: bool = True, json: bool = False):
+    """A verb's sub-parser running ``func``, with the scenario argument and ``--json`` if asked."""
+    p = sub.add_parser(name, help=help, description=description, formatter_class=_HelpFormatter)
+    p.set_defaults(func=func)
+    if scenario:
+        _scenario_arg(p)
+    if json:
+        p.add_argument("--json", action="store_true", help=JSON_HELP)
+    return p
 
 
 def _scenario_arg(p) -> None:
@@ -57,23 +55,18 @@ def _add_regressor(sub) -> None:
 
     r = _parser(sub, "regressor", "symbolic regressor export",
                 "Derive C(q, qdot) from the mass matrix, check Properties 1-2 and print the regressor "
-                "Omega with M(q) x1 + C(q, qdot) x2 = Omega(q, qdot, x1, x2) theta.")
-    _scenario_arg(r)
+                "Omega with M(q) x1 + C(q, qdot) x2 = Omega(q, qdot, x1, x2) theta.", cmd.cmd_regressor)
     r.add_argument("--format", choices=list(FORMATS), default=FORMATS[0],
                    help="json: expressions as strings; latex; c: C99 function; python: NumPy module; "
                         "casadi: a serialised casadi.Function")
-    r.set_defaults(func=cmd_regressor)
 
 
 def _add_verify(sub) -> None:
     v = _parser(sub, "verify", "constants and DC1-DC4 for the scenario's gains",
                 "Compute the design constants of the scenario and check DC1-DC4 and the small-gain "
-                "test for its [gains].")
-    _scenario_arg(v)
-    v.add_argument("--json", action="store_true", help=JSON_HELP)
+                "test for its [gains].", cmd.cmd_verify, json=True)
     v.add_argument("--strict", action="store_true",
                    help="exit 3 when the gains are not certified (default: exit 0 with either verdict)")
-    v.set_defaults(func=cmd_verify)
 
 
 def _add_design(sub) -> None:
@@ -83,25 +76,26 @@ def _add_design(sub) -> None:
     d = _parser(sub, "design", "certified gains by NLP (Ipopt)",
                 "Find gains satisfying DC1-DC4 (the corrected ones by default) with a relative margin on "
                 "every strict inequality, "
-                "minimising max_i of one gain.")
-    _scenario_arg(d)
-    d.add_argument("--json", action="store_true", help=JSON_HELP)
-    d.add_argument("--margin", type=float, default=dflt["margin"],
-                   help="relative margin on every strict inequality, in (0, 10)")
-    d.add_argument("--write", metavar="OUT.toml",
-                   help="copy the scenario to OUT.toml with only the [gains] values replaced "
-                        "(comments, order and name kept; default: write nothing)")
-    d.add_argument("--objective", choices=list(DesignSettings.OBJECTIVES), default=dflt["objective"],
-                   help="minimise max_i of this gain; 'c' needs --k2-cap")
-    d.add_argument("--iota", type=float, help="fix iota (> 2) instead of optimising it (default: optimised)")
-    d.add_argument("--k2-cap", type=float, help="upper bound on max_i k2 (default: none; required with --objective c)")
-    d.add_argument("--conditions", choices=list(DesignSettings.CONDITIONS), default=dflt["conditions"],
-                   help="design on the corrected DC1-DC4 (sound) or on the ones printed in the paper")
-    d.add_argument("--certificate", choices=list(DesignSettings.CERTIFICATES), default=DesignSettings.CERTIFICATES[0],
-                   help="design on DC1-DC4 in closed form (paper) or on the tight LMI certificate (tight)")
-    d.add_argument("--write-certificate", metavar="CERT.json",
-                   help="store the tight certificate (with --certificate tight; default: not stored)")
-    d.set_defaults(func=cmd_design)
+                "minimising max_i of one gain.", cmd.cmd_design, json=True)
+    options = {
+        "--margin": dict(type=float, default=dflt["margin"],
+                         help="relative margin on every strict inequality, in (0, 10)"),
+        "--write": dict(metavar="OUT.toml", help="copy the scenario to OUT.toml with only the [gains] values "
+                        "replaced (comments, order and name kept; default: write nothing)"),
+        "--objective": dict(choices=list(DesignSettings.OBJECTIVES), default=dflt["objective"],
+                            help="minimise max_i of this gain; 'c' needs --k2-cap"),
+        "--iota": dict(type=float, help="fix iota (> 2) instead of optimising it (default: optimised)"),
+        "--k2-cap": dict(type=float, help="upper bound on max_i k2 (default: none; required with --objective c)"),
+        "--conditions": dict(choices=list(DesignSettings.CONDITIONS), default=dflt["conditions"],
+                             help="design on the corrected DC1-DC4 (sound) or on the ones printed in the paper"),
+        "--certificate": dict(choices=list(DesignSettings.CERTIFICATES), default=DesignSettings.CERTIFICATES[0],
+                              help="design on DC1-DC4 in closed form (paper) or on the tight LMI certificate "
+                                   "(tight)"),
+        "--write-certificate": dict(metavar="CERT.json", help="store the tight certificate (with --certificate "
+                                    "tight; default: not stored)"),
+    }
+    for flag, kw in options.items():
+        d.add_argument(flag, **kw)
 
 
 def _add_simulate(sub) -> None:
@@ -110,8 +104,7 @@ def _add_simulate(sub) -> None:
     dflt = _defaults(SimulationSettings)
     s = _parser(sub, "simulate", "closed-loop run",
                 "Integrate the closed loop from t0 through the prescribed time T to t_end and write "
-                "trajectory.npz, summary.json, gradient.png and formation.png to --out.")
-    _scenario_arg(s)
+                "trajectory.npz, summary.json, gradient.png and formation.png to --out.", cmd.cmd_simulate)
     s.add_argument("--out", required=True, metavar="DIR", help="output directory (created if missing)")
     s.add_argument("--t-end", type=float, metavar="T_END",
                    help="end of the run in s (default: the scenario's simulation.t_end)")
@@ -135,16 +128,14 @@ def _add_simulate(sub) -> None:
                         "per-agent block diagonal, compiled), block-direct, or unpreconditioned Krylov "
                         "(default auto: direct below 200 states, block-direct from there)")
     _quiet_arg(s, "progress bar")
-    s.set_defaults(func=cmd_simulate)
 
 
 def _add_reproduce(sub) -> None:
     rp = _parser(sub, "reproduce", "the paper's example end to end",
                  "Verify the paper's gains, design certified gains, simulate through T and draw the "
-                 "figures, on the built-in six-robot scenario.")
+                 "figures, on the built-in six-robot scenario.", cmd.cmd_reproduce, scenario=False)
     rp.add_argument("--out", default="out/reproduce", metavar="DIR", help="output directory")
     _quiet_arg(rp)
-    rp.set_defaults(func=cmd_reproduce)
 
 
 def _add_batch(sub) -> None:
@@ -154,21 +145,23 @@ def _add_batch(sub) -> None:
     dflt = {k: v.default for k, v in inspect.signature(make_runs).parameters.items()}
     b = _parser(sub, "batch", "many runs of one scenario in parallel (local processes)",
                 "Simulate variations of one scenario in parallel; every run's record (what was varied "
-                "and its summary) is appended to DIR/results.jsonl as it finishes.")
-    _scenario_arg(b)
-    b.add_argument("--out", required=True, metavar="DIR", help="output directory for results.jsonl")
-    b.add_argument("--runs", type=int, default=DEFAULT_RUNS, help="number of runs")
-    b.add_argument("--vary", choices=list(VARIATIONS), default=dflt["vary"],
-                   help="initial: y(t0) + U(-spread, spread); theta: theta drawn uniformly in theta_bounds; "
-                        "gains: c, k1, k2, sigma times 10^U(-spread, spread); none: identical copies")
-    b.add_argument("--spread", type=float, default=dflt["spread"],
-                   help="size of the variation (position offset in the output's unit, or decades of gain)")
-    b.add_argument("--seed", type=int, default=dflt["seed"], help="seed of the random draws (same seed, same runs)")
-    b.add_argument("--workers", type=int, help="processes (default: all cores)")
-    b.add_argument("--method", choices=list(METHODS), default=dflt["method"],
-                   help="integration method of every run (see simulate --method)")
+                "and its summary) is appended to DIR/results.jsonl as it finishes.", cmd.cmd_batch)
+    options = {
+        "--out": dict(required=True, metavar="DIR", help="output directory for results.jsonl"),
+        "--runs": dict(type=int, default=DEFAULT_RUNS, help="number of runs"),
+        "--vary": dict(choices=list(VARIATIONS), default=dflt["vary"],
+                       help="initial: y(t0) + U(-spread, spread); theta: theta drawn uniformly in theta_bounds; "
+                            "gains: c, k1, k2, sigma times 10^U(-spread, spread); none: identical copies"),
+        "--spread": dict(type=float, default=dflt["spread"], help="size of the variation (position offset in "
+                         "the output's unit, or decades of gain)"),
+        "--seed": dict(type=int, default=dflt["seed"], help="seed of the random draws (same seed, same runs)"),
+        "--workers": dict(type=int, help="processes (default: all cores)"),
+        "--method": dict(choices=list(METHODS), default=dflt["method"],
+                         help="integration method of every run (see simulate --method)"),
+    }
+    for flag, kw in options.items():
+        b.add_argument(flag, **kw)
     _quiet_arg(b, "progress bar")
-    b.set_defaults(func=cmd_batch)
 
 
 def _add_certify(sub) -> None:
@@ -177,9 +170,8 @@ def _add_certify(sub) -> None:
 
     c = _parser(sub, "certify", "check the paper's claims on the scenario",
                 "Check Lemma 3's identities, sandwich bounds and derivative inequalities on the scenario "
-                "(symbolic, exact or sampled+ipopt, as labelled), along a trajectory, and the gain frontier.")
-    _scenario_arg(c)
-    c.add_argument("--json", action="store_true", help=JSON_HELP)
+                "(symbolic, exact or sampled+ipopt, as labelled), along a trajectory, and the gain frontier.",
+                cmd.cmd_certify, json=True)
     c.add_argument("--out", metavar="DIR", help="write report.md with figures to DIR (default: no report)")
     c.add_argument("--frontier-gains", default=",".join(GAIN_NAMES), metavar="LIST",
                    help="comma-separated gains the frontier factor multiplies")
@@ -188,18 +180,14 @@ def _add_certify(sub) -> None:
     c.add_argument("--certificate", choices=list(DesignSettings.CERTIFICATES), default=DesignSettings.CERTIFICATES[0],
                    help="the design the frontier ratio is computed against: on DC1-DC4 (paper) or tight")
     _quiet_arg(c)
-    c.set_defaults(func=cmd_certify)
 
 
 def _add_check_certificate(sub) -> None:
     cc = _parser(sub, "check-certificate", "re-verify a stored tight certificate",
                  "Re-verify every inequality of a tight certificate for the scenario's gains with the checker's "
                  "own eigenvalue (or exact rational) computations, not trusting the SDP solver. Exit 0 if all "
-                 "hold, 1 naming a failing one and its margin, 2 on bad input.")
-    _scenario_arg(cc)
+                 "hold, 1 naming a failing one and its margin, 2 on bad input.", cmd.cmd_check_certificate, json=True)
     cc.add_argument("certificate", metavar="CERT.json", help="the certificate written by design --write-certificate")
-    cc.add_argument("--json", action="store_true", help=JSON_HELP)
-    cc.set_defaults(func=cmd_check_certificate)
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -34,7 +34,7 @@ def cmd_check_certificate(args) -> int:
 
 def cmd_design_tight(args) -> int:
     """``dptco design SCENARIO --certificate tight [--write OUT.toml] [--write-certificate CERT.json]``."""
-    from .cli_commands import print_gains, write_designed_scenario
+    from .cli_commands import emit_design
 
     if args.certificate != "tight":
         raise ScenarioError("<command line>", "--write-certificate", "--certificate tight as well "
@@ -44,17 +44,10 @@ def cmd_design_tight(args) -> int:
         raise ScenarioError("<command line>", "--objective", "k2 with --certificate tight", args.objective)
     system = _load(args)
     result = design_tight(system, margin=args.margin, iota=args.iota)
-    if args.write:
-        write_designed_scenario(system.scenario, result, args.write)
     if getattr(args, "write_certificate", None):
         write_certificate(result.certificate, args.write_certificate)
-    if args.json:
-        _print_json(result.to_dict())
-    else:
-        g = result.gains
-        print(f"Designed gains for {system.scenario.name} on the tight certificate "
-              f"(objective: smallest max k2, margin {args.margin})")
-        print_gains(g, f"c*_P = alpha_1 = {result.certificate.constants['c_star']:.6g}")
+
+    def body():
         print(f"  search: {result.search['evaluations']} SDPs ({result.search['sdp']}), "
               f"{result.search['wall_s']:.1f} s")
         print()
@@ -62,12 +55,14 @@ def cmd_design_tight(args) -> int:
         from .verify import verdict_lines, verify
 
         print("the same gains under the closed-form DC1-DC4 (docs/certificate.md):")
-        for line in verdict_lines(verify(system, g)):
+        for line in verdict_lines(verify(system, result.gains)):
             print(f"  {line}")
-        if args.write:
-            print(f"\nwrote {args.write}")
-        if getattr(args, "write_certificate", None):
-            print(f"wrote {args.write_certificate}")
+
+    emit_design(args, system, result, f"Designed gains for {system.scenario.name} on the tight certificate "
+                f"(objective: smallest max k2, margin {args.margin})",
+                f"c*_P = alpha_1 = {result.certificate.constants['c_star']:.6g}", body)
+    if not args.json and getattr(args, "write_certificate", None):
+        print(f"wrote {args.write_certificate}")
     return 0
 
 

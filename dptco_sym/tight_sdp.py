@@ -54,6 +54,9 @@ def _reduced(data: TightData):
     return Q, Q.T @ A0 @ Q, Q.T @ B0, C0 @ Q, Ds
 
 
+RETRY_A2_SCALE = 0.7   #: a_2 of the one retry after a solver error (same problem, other numerics)
+
+
 class _RetryingSdp:
     """The common solve of the SDP forms: one retry with other numerics after a solver error."""
 
@@ -63,8 +66,19 @@ class _RetryingSdp:
         (the same problem up to the margin s, with different numerics)."""
         res = self._solve(c, iota, k1, alpha1, alpha2, rho, k2, a2)
         if res.params is None and res.status.startswith("solver error"):
-            res = self._solve(c, iota, k1, alpha1, alpha2, rho, k2, 0.7 * a2)
+            res = self._solve(c, iota, k1, alpha1, alpha2, rho, k2, RETRY_A2_SCALE * a2)
         return res
+
+    def _run(self, var) -> SdpResult | None:
+        """Solve; the failed result (solver error, status not optimal, ``var`` unset, or a fixed k2
+        without a positive slack), or None when the solution can be read."""
+        err = _solve_clarabel(self.prob)
+        if err is not None:
+            return SdpResult(err, None, None, None)
+        if self.prob.status not in ("optimal", "optimal_inaccurate") or var.value is None \
+                or (self.fixed_k2 and not float(self.sm.value) > 0):
+            return SdpResult(self.prob.status, None, None, None)
+        return None
 
 
 class JointSdp(_RetryingSdp):
@@ -155,12 +169,9 @@ class JointSdp(_RetryingSdp):
             self.p_GG[i].value = d.r[i] ** 2 * np.outer(gi, gi)
         if self.fixed_k2:
             self.k2v.value = a2 * np.broadcast_to(np.asarray(k2, float), (N,)).copy()
-        err = _solve_clarabel(self.prob)
-        if err is not None:
-            return SdpResult(err, None, None, None)
-        if self.prob.status not in ("optimal", "optimal_inaccurate") or self.Pr.value is None \
-                or (self.fixed_k2 and not float(self.sm.value) > 0):
-            return SdpResult(self.prob.status, None, None, None)
+        failed = self._run(self.Pr)
+        if failed is not None:
+            return failed
         u = np.zeros(2 * N)
         u[N:] = 1 / math.sqrt(N)
         Pr_v = (self.Pr.value + self.Pr.value.T) / 2
@@ -274,12 +285,9 @@ class ModeSdp(_RetryingSdp):
         self.p_e1coef.value = 2 * (iota * bt - k1) + alpha2
         if self.fixed_k2:
             self.k2v.value = a2 * float(np.max(k2))
-        err = _solve_clarabel(self.prob)
-        if err is not None:
-            return SdpResult(err, None, None, None)
-        if self.prob.status not in ("optimal", "optimal_inaccurate") or self.a1.value is None \
-                or (self.fixed_k2 and not float(self.sm.value) > 0):
-            return SdpResult(self.prob.status, None, None, None)
+        failed = self._run(self.a1)
+        if failed is not None:
+            return failed
         V = self.V
         p11 = np.array([self.Pk[k].value[0, 0] for k in range(N)])
         p12 = np.array([0.0] + [self.Pk[k].value[0, 1] for k in range(1, N)])
