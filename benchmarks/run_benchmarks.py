@@ -659,118 +659,147 @@ def wp_markdown(r: dict) -> list[str]:
 
 
 # ------------------------------------------------------------------ report
-def write_markdown(results: dict) -> None:  # noqa: C901 - to be split (complexity above 15)
+def _md_workprecision(results: dict) -> list[str]:
+    """The work-precision section (with the diffrax rows) and its figure."""
+    L = []
+    wp = dict(results["workprecision"])
+    wp["rows"] = wp["rows"] + results.get("diffrax", {}).get("rows", [])
+    L += wp_markdown(wp)
+    if results.get("diffrax", {}).get("skipped"):
+        L += [f"diffrax: not run ({results['diffrax']['skipped']}).", ""]
+    wp_figure(wp, ROOT / "docs" / "work_precision.png")
+    return L
+
+
+def _md_scaling(results: dict) -> list[str]:
+    """The scaling-over-N section."""
+    L = []
+    r = results["scaling"]
+    L += ["## Scaling over N (random 4-regular graphs, scaled method, newton_scheme auto)", "",
+          "Seeded random 4-regular graphs, the paper's gains and objective without formation, initial positions "
+          "uniform in [-3, 3]^2 (seeded), theta_hat(t0) = [2, 2, 2], to T - 1e-9. Every N runs in its own "
+          "process with an empty compilation cache (`DPTCO_JIT_CACHE`), so the build column is a cold build: "
+          "the system, the mapped per-agent closed loop, and gcc compiling its block Newton library. From 200 "
+          "states (all N here) newton_scheme auto is `block-direct`: modified Newton with the per-agent "
+          "block-diagonal matrix, on the vector field formulated once per agent and applied with CasADi `map` "
+          "(docs/numerics.md), so the generated C does not grow with N. Late-phase rate: largest real part of "
+          "the linearised mu-clock loop (`dptco_sym.linear`; skipped above 2500 states, where its dense "
+          "eigenvalues cost minutes); positive means the scaled errors grow like exp(rate s). Peak RSS is the "
+          "whole case's process, including the diagnostics.", ""]
+    for key, title in (("full", "to T - 1e-9"),):
+        if key not in r:
+            continue
+        L += [f"### {title}", "",
+              "| N | states | Jacobian nnz | block nnz | late-phase rate | build wall [s] | build CPU [s] | "
+              "integration wall [s] | integration CPU [s] | steps | CPU per step [us] | peak RSS [MiB] | "
+              "reached T - t | error there | outcome |",
+              "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+        for row in r[key]["rows"]:
+            if row.get("integrate_s") is None:
+                L.append(f"| {row['N']} | {row.get('states', '-')} | - | - | - | "
+                         f"{row.get('build_s', float('nan')):.1f} | - | - | - | - | - | - | - | - | "
+                         f"not completed: {row.get('failure')} |")
+                continue
+            outcome = "ok" if not row["failure"] else row["failure"].split(":")[0]
+            err = "-" if row["error_at_T"] is None else f"{row['error_at_T']:.1e}"
+            L.append(f"| {row['N']} | {row['states']} | {row['jac_nnz']} | {row['block_nnz']} | "
+                     f"{'-' if row['late_phase_rate'] is None else format(row['late_phase_rate'], '.3g')} | "
+                     f"{row['build_s']:.1f} | {row.get('build_cpu_s', float('nan')):.1f} | "
+                     f"{row['integrate_s']:.1f} | {row.get('integrate_cpu_s', float('nan')):.1f} | "
+                     f"{row['nsteps']} | "
+                     f"{1e6 * row.get('integrate_cpu_s', row['integrate_s']) / row['nsteps']:.0f} | "
+                     f"{row['max_rss_MiB']:.0f} | {row['closest_to_T']:.2g} | {err} | {outcome} |")
+        f = r[key].get("fit")
+        if f:
+            L += ["", f"Fitted exponents between N = {f['range'][0]} and {f['range'][1]} (completed runs, "
+                  f"{'CPU' if f.get('time') == 'integrate_cpu_s' else 'wall'} time): "
+                  f"integration time **N^{f['exponent_integration']:.2f}**, steps N^{f['exponent_steps']:.2f}, "
+                  f"time per step N^{f['exponent_per_step']:.2f}.", ""]
+        else:
+            L.append("")
+    if r.get("note"):
+        L += [r["note"], ""]
+    return L
+
+
+def _md_solvers(results: dict) -> list[str]:
+    """The Newton-scheme and linear-solver section."""
+    L = []
+    L += ["## Newton schemes and linear solvers (full horizon)", "",
+          "Measured before the block schemes moved to the mapped per-agent formulation (same equations and "
+          "Newton matrices, agent-by-agent generated code); the comparison between the schemes stands.", "",
+          "| N | newton_scheme | linear_solver | integration [s] | steps | per step [us] | outcome |",
+          "|---|---|---|---|---|---|---|"]
+    for row in results["solvers"]["rows"]:
+        per = 1e6 * row["integrate_s"] / row["nsteps"] if row.get("integrate_s") else float("nan")
+        outcome = "ok" if not row.get("failure") else str(row["failure"]).split(":")[0]
+        L.append(f"| {row['N']} | {row.get('newton_scheme')} | {row.get('linear_solver')} | "
+                 f"{row.get('integrate_s', float('nan')):.1f} | {row.get('nsteps')} | {per:.0f} | {outcome} |")
+    L += ["", "direct: CVODES factorises the full Newton matrix; random regular graphs are expanders (no small "
+          "separators), so any sparse factorisation fills in and its cost per step grows superlinearly. "
+          "gmres: unpreconditioned, AD products only, step capped at krylov_max_step. block: GMRES "
+          "preconditioned by the factorised per-agent block diagonal (no fill), products exact. "
+          "block-direct: modified Newton with that block matrix (no Krylov iterations; converges while "
+          "the dropped graph coupling c w is small against 1 / (h gamma)).", ""]
+    return L
+
+
+def _md_cycles(results: dict) -> list[str]:
+    """The cycle-graph section."""
+    L = []
+    r = results["cycles"]
+    L += ["## Cycle graphs C_N with the paper's gains", "",
+          "| N | lambda_2 | c required by DC2 | c of the certified design | bounded scaled errors |",
+          "|---|---|---|---|---|"]
+    for row in r["rows"]:
+        verdict = ("yes" if row["converged"] else
+                   "not simulated (three smaller cycles already unbounded)"
+                   if row["why"].startswith("not simulated")
+                   else "no: " + row["why"][:60])
+        L.append(f"| {row['N']} | {row['lambda_2']:.4g} | {row['c_min_DC2']:.4g} | {row['c_design']:.4g} | "
+                 f"{verdict} |")
+    L += ["", f"Largest N with bounded scaled errors: **{r['largest_bounded_before_first_failure']}**; "
+          f"first N without: {r['first_unbounded_N']}. The certified c grows like "
+          f"(1/lambda_2)^{r['c_design_vs_inv_lambda2_exponent']:.2f} for lambda_2 < 1.", ""]
+    return L
+
+
+def _md_batch(results: dict) -> list[str]:
+    """The batched-runs section."""
+    L = []
+    r = results["batch"]
+    L += ["## Batched runs", "",
+          f"{r['runs']} runs of the paper scenario (initial positions perturbed by +-0.5, seeded), serially, "
+          "through a ProcessPoolExecutor and on a dask.distributed LocalCluster:", "",
+          f"- 1 worker: {r['workers_1']['wall_s']:.1f} s; 2 processes: {r['workers_2']['wall_s']:.1f} s "
+          f"(**speed-up {r['speedup']:.2f}**), {r['workers_2']['ok']} of {r['runs']} runs succeeded."]
+    dk = r.get("dask")
+    if dk and "wall_s" in dk:
+        L.append(f"- dask.distributed LocalCluster, 2 single-threaded worker processes (through "
+                 f"`client.get_executor()`): {dk['wall_s']:.1f} s (**speed-up {dk['speedup']:.2f}** against "
+                 f"serial), {dk['ok']} of {r['runs']} runs succeeded; cluster start-up {dk['startup_s']:.1f} s, "
+                 "not included.")
+    elif dk:
+        L.append(f"- dask: skipped ({dk['skipped']}).")
+    if r.get("load_average"):
+        L += ["", "Wall times on a machine shared with other jobs (load average "
+              f"{r['load_average'][0]:.1f} on its 2 "
+              "cores at the end): a speed-up above 2 on 2 cores shows how much the load moved between the "
+              "serial and the parallel runs, so these speed-ups are indicative only."]
+    L.append("")
+    return L
+
+def write_markdown(results: dict) -> None:
     m = results["machine"]
     L = ["# Benchmarks", "",
          f"Machine: {m['cpu']}, {m['cores']} cores, {m['memory']}; Python {m['python']}, CasADi {m['casadi']}, "
          f"NumPy {m['numpy']}. Date: {m['date']}. Generated by `python benchmarks/run_benchmarks.py` "
          "(raw numbers in `benchmarks/results.json`).", ""]
-    if "workprecision" in results:
-        wp = dict(results["workprecision"])
-        wp["rows"] = wp["rows"] + results.get("diffrax", {}).get("rows", [])
-        L += wp_markdown(wp)
-        if results.get("diffrax", {}).get("skipped"):
-            L += [f"diffrax: not run ({results['diffrax']['skipped']}).", ""]
-        wp_figure(wp, ROOT / "docs" / "work_precision.png")
-    if "scaling" in results:
-        r = results["scaling"]
-        L += ["## Scaling over N (random 4-regular graphs, scaled method, newton_scheme auto)", "",
-              "Seeded random 4-regular graphs, the paper's gains and objective without formation, initial positions "
-              "uniform in [-3, 3]^2 (seeded), theta_hat(t0) = [2, 2, 2], to T - 1e-9. Every N runs in its own "
-              "process with an empty compilation cache (`DPTCO_JIT_CACHE`), so the build column is a cold build: "
-              "the system, the mapped per-agent closed loop, and gcc compiling its block Newton library. From 200 "
-              "states (all N here) newton_scheme auto is `block-direct`: modified Newton with the per-agent "
-              "block-diagonal matrix, on the vector field formulated once per agent and applied with CasADi `map` "
-              "(docs/numerics.md), so the generated C does not grow with N. Late-phase rate: largest real part of "
-              "the linearised mu-clock loop (`dptco_sym.linear`; skipped above 2500 states, where its dense "
-              "eigenvalues cost minutes); positive means the scaled errors grow like exp(rate s). Peak RSS is the "
-              "whole case's process, including the diagnostics.", ""]
-        for key, title in (("full", "to T - 1e-9"),):
-            if key not in r:
-                continue
-            L += [f"### {title}", "",
-                  "| N | states | Jacobian nnz | block nnz | late-phase rate | build wall [s] | build CPU [s] | "
-                  "integration wall [s] | integration CPU [s] | steps | CPU per step [us] | peak RSS [MiB] | "
-                  "reached T - t | error there | outcome |",
-                  "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
-            for row in r[key]["rows"]:
-                if row.get("integrate_s") is None:
-                    L.append(f"| {row['N']} | {row.get('states', '-')} | - | - | - | "
-                             f"{row.get('build_s', float('nan')):.1f} | - | - | - | - | - | - | - | - | "
-                             f"not completed: {row.get('failure')} |")
-                    continue
-                outcome = "ok" if not row["failure"] else row["failure"].split(":")[0]
-                err = "-" if row["error_at_T"] is None else f"{row['error_at_T']:.1e}"
-                L.append(f"| {row['N']} | {row['states']} | {row['jac_nnz']} | {row['block_nnz']} | "
-                         f"{'-' if row['late_phase_rate'] is None else format(row['late_phase_rate'], '.3g')} | "
-                         f"{row['build_s']:.1f} | {row.get('build_cpu_s', float('nan')):.1f} | "
-                         f"{row['integrate_s']:.1f} | {row.get('integrate_cpu_s', float('nan')):.1f} | "
-                         f"{row['nsteps']} | "
-                         f"{1e6 * row.get('integrate_cpu_s', row['integrate_s']) / row['nsteps']:.0f} | "
-                         f"{row['max_rss_MiB']:.0f} | {row['closest_to_T']:.2g} | {err} | {outcome} |")
-            f = r[key].get("fit")
-            if f:
-                L += ["", f"Fitted exponents between N = {f['range'][0]} and {f['range'][1]} (completed runs, "
-                      f"{'CPU' if f.get('time') == 'integrate_cpu_s' else 'wall'} time): "
-                      f"integration time **N^{f['exponent_integration']:.2f}**, steps N^{f['exponent_steps']:.2f}, "
-                      f"time per step N^{f['exponent_per_step']:.2f}.", ""]
-            else:
-                L.append("")
-        if r.get("note"):
-            L += [r["note"], ""]
-    if "solvers" in results:
-        L += ["## Newton schemes and linear solvers (full horizon)", "",
-              "Measured before the block schemes moved to the mapped per-agent formulation (same equations and "
-              "Newton matrices, agent-by-agent generated code); the comparison between the schemes stands.", "",
-              "| N | newton_scheme | linear_solver | integration [s] | steps | per step [us] | outcome |",
-              "|---|---|---|---|---|---|---|"]
-        for row in results["solvers"]["rows"]:
-            per = 1e6 * row["integrate_s"] / row["nsteps"] if row.get("integrate_s") else float("nan")
-            outcome = "ok" if not row.get("failure") else str(row["failure"]).split(":")[0]
-            L.append(f"| {row['N']} | {row.get('newton_scheme')} | {row.get('linear_solver')} | "
-                     f"{row.get('integrate_s', float('nan')):.1f} | {row.get('nsteps')} | {per:.0f} | {outcome} |")
-        L += ["", "direct: CVODES factorises the full Newton matrix; random regular graphs are expanders (no small "
-              "separators), so any sparse factorisation fills in and its cost per step grows superlinearly. "
-              "gmres: unpreconditioned, AD products only, step capped at krylov_max_step. block: GMRES "
-              "preconditioned by the factorised per-agent block diagonal (no fill), products exact. "
-              "block-direct: modified Newton with that block matrix (no Krylov iterations; converges while "
-              "the dropped graph coupling c w is small against 1 / (h gamma)).", ""]
-    if "cycles" in results:
-        r = results["cycles"]
-        L += ["## Cycle graphs C_N with the paper's gains", "",
-              "| N | lambda_2 | c required by DC2 | c of the certified design | bounded scaled errors |",
-              "|---|---|---|---|---|"]
-        for row in r["rows"]:
-            verdict = ("yes" if row["converged"] else
-                       "not simulated (three smaller cycles already unbounded)"
-                       if row["why"].startswith("not simulated")
-                       else "no: " + row["why"][:60])
-            L.append(f"| {row['N']} | {row['lambda_2']:.4g} | {row['c_min_DC2']:.4g} | {row['c_design']:.4g} | "
-                     f"{verdict} |")
-        L += ["", f"Largest N with bounded scaled errors: **{r['largest_bounded_before_first_failure']}**; "
-              f"first N without: {r['first_unbounded_N']}. The certified c grows like "
-              f"(1/lambda_2)^{r['c_design_vs_inv_lambda2_exponent']:.2f} for lambda_2 < 1.", ""]
-    if "batch" in results:
-        r = results["batch"]
-        L += ["## Batched runs", "",
-              f"{r['runs']} runs of the paper scenario (initial positions perturbed by +-0.5, seeded), serially, "
-              "through a ProcessPoolExecutor and on a dask.distributed LocalCluster:", "",
-              f"- 1 worker: {r['workers_1']['wall_s']:.1f} s; 2 processes: {r['workers_2']['wall_s']:.1f} s "
-              f"(**speed-up {r['speedup']:.2f}**), {r['workers_2']['ok']} of {r['runs']} runs succeeded."]
-        dk = r.get("dask")
-        if dk and "wall_s" in dk:
-            L.append(f"- dask.distributed LocalCluster, 2 single-threaded worker processes (through "
-                     f"`client.get_executor()`): {dk['wall_s']:.1f} s (**speed-up {dk['speedup']:.2f}** against "
-                     f"serial), {dk['ok']} of {r['runs']} runs succeeded; cluster start-up {dk['startup_s']:.1f} s, "
-                     "not included.")
-        elif dk:
-            L.append(f"- dask: skipped ({dk['skipped']}).")
-        if r.get("load_average"):
-            L += ["", "Wall times on a machine shared with other jobs (load average "
-                  f"{r['load_average'][0]:.1f} on its 2 "
-                  "cores at the end): a speed-up above 2 on 2 cores shows how much the load moved between the "
-                  "serial and the parallel runs, so these speed-ups are indicative only."]
-        L.append("")
+    sections = (("workprecision", _md_workprecision), ("scaling", _md_scaling), ("solvers", _md_solvers),
+                ("cycles", _md_cycles), ("batch", _md_batch))
+    for key, section in sections:
+        if key in results:
+            L += section(results)
     (ROOT / "docs").mkdir(exist_ok=True)
     (ROOT / "docs" / "benchmarks.md").write_text("\n".join(L) + "\n")
 

@@ -170,7 +170,41 @@ def _submit_all(executor, runs):
     return futures, concurrent.futures.as_completed(futures), lambda fs: [f.cancel() for f in fs]
 
 
-def run_batch(runs: list[BatchRun], executor=None, workers: int | None = None,  # noqa: C901 - to be split
+def _executor(executor, workers: int | None):
+    """The given executor (checked), or a local process pool whose workers ignore SIGINT (the
+    parent stops them: a Ctrl-C reaches the whole process group)."""
+    if executor is None:
+        return ProcessPoolExecutor(max_workers=workers or os.cpu_count(), initializer=_ignore_sigint)
+    if not (isinstance(executor, Executor) or _is_dask_client(executor)):
+        raise TypeError("executor must be a concurrent.futures.Executor or a dask.distributed.Client, "
+                        f"got {type(executor).__name__}")
+    return executor
+
+
+def _collect(futures: dict, completed, cancel, results: list, sink, bar) -> None:
+    """Append each finished run's record to ``results`` (and to ``sink``) in completion order;
+    the runs still pending when this stops (an interrupt) are cancelled."""
+    pending = set(futures)
+    try:
+        for fut in completed:
+            pending.discard(fut)
+            try:
+                doc = fut.result()
+            except Exception as exc:  # the executor itself lost the task (e.g. a killed worker)
+                doc = {**futures[fut].record(), "ok": False, "error": f"executor: {type(exc).__name__}: {exc}",
+                       "summary": None}
+            results.append(doc)
+            if sink:   # whole lines, flushed and synced: a kill never leaves half a line
+                append_line_durable(sink, dumps(doc, indent=None))
+            if bar:
+                bar.update()
+                bar.set_postfix(failed=sum(not d["ok"] for d in results))
+    finally:
+        if pending:
+            cancel(pending)
+
+
+def run_batch(runs: list[BatchRun], executor=None, workers: int | None = None,
               out: str | Path | None = None, progress: bool = True) -> BatchResult:
     """Run every ``BatchRun``; records stream to ``out/results.jsonl`` in completion order.
 
@@ -188,11 +222,7 @@ def run_batch(runs: list[BatchRun], executor=None, workers: int | None = None,  
     """
     t0 = time.perf_counter()
     own = executor is None
-    if own:   # workers ignore SIGINT: the parent stops them (a Ctrl-C reaches the whole process group)
-        executor = ProcessPoolExecutor(max_workers=workers or os.cpu_count(), initializer=_ignore_sigint)
-    elif not (isinstance(executor, Executor) or _is_dask_client(executor)):
-        raise TypeError("executor must be a concurrent.futures.Executor or a dask.distributed.Client, "
-                        f"got {type(executor).__name__}")
+    executor = _executor(executor, workers)
     sink = None
     if out is not None:
         out = Path(out)
@@ -202,27 +232,8 @@ def run_batch(runs: list[BatchRun], executor=None, workers: int | None = None,  
     results = []
     interrupted, finished = None, False
     try:
-        futures, completed, cancel = _submit_all(executor, runs)
-        pending = set(futures)
-        try:
-            for fut in completed:
-                pending.discard(fut)
-                try:
-                    doc = fut.result()
-                except Exception as exc:  # the executor itself lost the task (e.g. a killed worker)
-                    r = futures[fut]
-                    doc = {**r.record(), "ok": False, "error": f"executor: {type(exc).__name__}: {exc}",
-                           "summary": None}
-                results.append(doc)
-                if sink:   # whole lines, flushed and synced: a kill never leaves half a line
-                    append_line_durable(sink, dumps(doc, indent=None))
-                if bar:
-                    bar.update()
-                    bar.set_postfix(failed=sum(not d["ok"] for d in results))
-            finished = True
-        finally:
-            if pending:
-                cancel(pending)
+        _collect(*_submit_all(executor, runs), results, sink, bar)
+        finished = True
     except (KeyboardInterrupt, SystemError) as exc:   # SIGINT/SIGTERM: keep the finished runs
         interrupted = as_interrupt(exc)
         if interrupted is None:

@@ -36,10 +36,8 @@ class NotEnclosable(ValueError):
     """An expression outside what the interval evaluator handles (no proof is attempted)."""
 
 
-def interval_eval(expr: sp.Expr, env: dict):  # noqa: C901 - to be split (complexity above 15)
-    """An outward-rounded interval enclosure of ``expr`` with symbols bound to intervals in ``env``."""
-    if expr.is_Symbol:
-        return env[expr]
+def _atom(expr: sp.Expr):
+    """The interval of a number (exact for integers and rationals) or of pi or e; None otherwise."""
     if expr.is_Integer:
         return iv.mpf(int(expr))
     if expr.is_Rational:
@@ -50,30 +48,40 @@ def interval_eval(expr: sp.Expr, env: dict):  # noqa: C901 - to be split (comple
         return iv.pi
     if expr is sp.E:
         return iv.e
-    if expr.is_Add:
-        out = iv.mpf(0)
+    return None
+
+
+def _power(expr: sp.Expr, env: dict):
+    """base**exponent: integer powers exactly, a square root, else exp(exponent log base)."""
+    base, ex = expr.args
+    b = interval_eval(base, env)
+    if ex.is_Integer:
+        k = int(ex)
+        return b**k if k >= 0 else iv.mpf(1) / b**(-k)
+    if ex == sp.Rational(1, 2):
+        return iv.sqrt(b)
+    return iv.exp(interval_eval(ex, env) * iv.log(b))
+
+
+_FUNCS = {sp.sin: iv.sin, sp.cos: iv.cos, sp.tan: iv.tan, sp.exp: iv.exp, sp.log: iv.log}
+
+
+def interval_eval(expr: sp.Expr, env: dict):
+    """An outward-rounded interval enclosure of ``expr`` with symbols bound to intervals in ``env``."""
+    if expr.is_Symbol:
+        return env[expr]
+    atom = _atom(expr)
+    if atom is not None:
+        return atom
+    if expr.is_Add or expr.is_Mul:
+        out = iv.mpf(0 if expr.is_Add else 1)
         for a in expr.args:
-            out = out + interval_eval(a, env)
-        return out
-    if expr.is_Mul:
-        out = iv.mpf(1)
-        for a in expr.args:
-            out = out * interval_eval(a, env)
+            out = out + interval_eval(a, env) if expr.is_Add else out * interval_eval(a, env)
         return out
     if expr.is_Pow:
-        base, ex = expr.args
-        b = interval_eval(base, env)
-        if ex.is_Integer:
-            k = int(ex)
-            if k >= 0:
-                return b**k
-            return iv.mpf(1) / b**(-k)
-        if ex == sp.Rational(1, 2):
-            return iv.sqrt(b)
-        return iv.exp(interval_eval(ex, env) * iv.log(b))
-    funcs = {sp.sin: iv.sin, sp.cos: iv.cos, sp.tan: iv.tan, sp.exp: iv.exp, sp.log: iv.log}
-    if expr.func in funcs and len(expr.args) == 1:
-        return funcs[expr.func](interval_eval(expr.args[0], env))
+        return _power(expr, env)
+    if expr.func in _FUNCS and len(expr.args) == 1:
+        return _FUNCS[expr.func](interval_eval(expr.args[0], env))
     raise NotEnclosable(f"no interval extension for {expr.func.__name__}")
 
 

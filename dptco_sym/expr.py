@@ -157,35 +157,87 @@ def _check_constant(value: complex, part: str, text: str) -> float:
     return value
 
 
-def _convert(node: ast.AST, symbols: Mapping[str, sp.Symbol], text: str,  # noqa: C901 - to be split
+TAN_POLE_COS = 1e-15   #: |cos x| below this: tan x of a constant is treated as infinite (a pole)
+
+
+def _binop(node: ast.BinOp, symbols, text: str, depth: int, part) -> tuple[sp.Expr, float | None]:
+    """A binary operation: no division by zero, constant and bounded exponents, no 0 to a negative power."""
+    left, lv = _convert(node.left, symbols, text, depth + 1)
+    right, rv = _convert(node.right, symbols, text, depth + 1)
+    op = type(node.op)
+    if op is ast.Div and rv == 0.0:
+        raise ExpressionError(f"division by zero in {part!r} of {_shown(text)}")
+    if op is ast.Pow:
+        if rv is None:
+            raise ExpressionError(f"exponent of {part!r} in {_shown(text)} depends on a symbol; "
+                                  "only constant exponents are allowed")
+        if lv is None and abs(rv) > MAX_EXPONENT:
+            raise ExpressionError(f"exponent {rv:g} in {part!r} of {_shown(text)} exceeds the "
+                                  f"limit of {MAX_EXPONENT} in magnitude")
+        if lv == 0.0 and rv < 0:
+            raise ExpressionError(f"{part!r} in {_shown(text)} is 0 to a negative power")
+    value = None
+    if lv is not None and rv is not None:
+        try:
+            value = _FLOAT_BINOPS[op](lv, rv)
+        except (OverflowError, ZeroDivisionError, ValueError):
+            value = math.inf
+        value = _check_constant(value, part, text)
+    return _BINOPS[op](left, right), value
+
+
+def _number(node: ast.Constant, text: str, part) -> tuple[sp.Expr, float]:
+    """An int (exact, at most MAX_CONSTANT) or float literal."""
+    value = node.value
+    if isinstance(value, int):
+        if abs(value) > MAX_CONSTANT:
+            raise ExpressionError(f"integer literal {str(value)[:30]}{'...' if len(str(value)) > 30 else ''}"
+                                  f" in {_shown(text)} exceeds the limit of {MAX_CONSTANT:g} in magnitude")
+        return sp.Integer(value), float(value)
+    _check_constant(value, part, text)
+    return sp.Float(value), float(value)
+
+
+def _name(node: ast.Name, symbols, text: str) -> tuple[sp.Expr, float | None]:
+    if node.id in symbols:
+        return symbols[node.id], None
+    if node.id == "pi":
+        return sp.pi, math.pi
+    raise ExpressionError(
+        f"unknown name {node.id!r} in {_shown(text)} (known: {', '.join(sorted(symbols)) or 'none'}, pi)"
+    )
+
+
+def _call(node: ast.Call, symbols, text: str, depth: int, part) -> tuple[sp.Expr, float | None]:
+    """A whitelisted function of one argument (ALLOWED_FUNCTIONS)."""
+    name = node.func.id if isinstance(node.func, ast.Name) else type(node.func).__name__
+    if name not in ALLOWED_FUNCTIONS:
+        raise ExpressionError(
+            f"unknown function {name!r} in {_shown(text)} (allowed: {', '.join(ALLOWED_FUNCTIONS)})"
+        )
+    if len(node.args) != 1 or node.keywords:
+        raise ExpressionError(f"function {name!r} takes exactly one argument in {_shown(text)}")
+    arg, av = _convert(node.args[0], symbols, text, depth + 1)
+    value = None
+    if av is not None:
+        try:
+            value = _FLOAT_FUNCS[name](av)
+        except (OverflowError, ValueError):
+            value = math.inf
+        if name == "tan" and abs(math.cos(av)) < TAN_POLE_COS:
+            value = math.inf
+        value = _check_constant(value, part, text)
+    return ALLOWED_FUNCTIONS[name](arg), value
+
+
+def _convert(node: ast.AST, symbols: Mapping[str, sp.Symbol], text: str,
              depth: int) -> tuple[sp.Expr, float | None]:
     """(SymPy expression, its float value if it is constant else None)."""
     if depth > MAX_DEPTH:
         raise ExpressionError(f"expression nested deeper than {MAX_DEPTH} levels: {_shown(text)}")
     part = _Segment(text, node)
     if isinstance(node, ast.BinOp) and type(node.op) in _BINOPS:
-        left, lv = _convert(node.left, symbols, text, depth + 1)
-        right, rv = _convert(node.right, symbols, text, depth + 1)
-        op = type(node.op)
-        if op is ast.Div and rv == 0.0:
-            raise ExpressionError(f"division by zero in {part!r} of {_shown(text)}")
-        if op is ast.Pow:
-            if rv is None:
-                raise ExpressionError(f"exponent of {part!r} in {_shown(text)} depends on a symbol; "
-                                      "only constant exponents are allowed")
-            if lv is None and abs(rv) > MAX_EXPONENT:
-                raise ExpressionError(f"exponent {rv:g} in {part!r} of {_shown(text)} exceeds the "
-                                      f"limit of {MAX_EXPONENT} in magnitude")
-            if lv == 0.0 and rv < 0:
-                raise ExpressionError(f"{part!r} in {_shown(text)} is 0 to a negative power")
-        value = None
-        if lv is not None and rv is not None:
-            try:
-                value = _FLOAT_BINOPS[op](lv, rv)
-            except (OverflowError, ZeroDivisionError, ValueError):
-                value = math.inf
-            value = _check_constant(value, part, text)
-        return _BINOPS[op](left, right), value
+        return _binop(node, symbols, text, depth, part)
     if isinstance(node, ast.UnaryOp) and isinstance(node.op, (ast.USub, ast.UAdd)):
         inner, iv = _convert(node.operand, symbols, text, depth + 1)
         if isinstance(node.op, ast.USub):
@@ -194,42 +246,11 @@ def _convert(node: ast.AST, symbols: Mapping[str, sp.Symbol], text: str,  # noqa
     if isinstance(node, ast.Constant) and isinstance(node.value, (int, float)) and not isinstance(
         node.value, bool
     ):
-        value = node.value
-        if isinstance(value, int):
-            if abs(value) > MAX_CONSTANT:
-                raise ExpressionError(f"integer literal {str(value)[:30]}{'...' if len(str(value)) > 30 else ''}"
-                                      f" in {_shown(text)} exceeds the limit of {MAX_CONSTANT:g} in magnitude")
-            return sp.Integer(value), float(value)
-        _check_constant(value, part, text)
-        return sp.Float(value), float(value)
+        return _number(node, text, part)
     if isinstance(node, ast.Name):
-        if node.id in symbols:
-            return symbols[node.id], None
-        if node.id == "pi":
-            return sp.pi, math.pi
-        raise ExpressionError(
-            f"unknown name {node.id!r} in {_shown(text)} (known: {', '.join(sorted(symbols)) or 'none'}, pi)"
-        )
+        return _name(node, symbols, text)
     if isinstance(node, ast.Call):
-        name = node.func.id if isinstance(node.func, ast.Name) else type(node.func).__name__
-        if name not in ALLOWED_FUNCTIONS:
-            raise ExpressionError(
-                f"unknown function {name!r} in {_shown(text)} (allowed: {', '.join(ALLOWED_FUNCTIONS)})"
-            )
-        if len(node.args) != 1 or node.keywords:
-            raise ExpressionError(f"function {name!r} takes exactly one argument in {_shown(text)}")
-        arg, av = _convert(node.args[0], symbols, text, depth + 1)
-        value = None
-        if av is not None:
-            try:
-                value = _FLOAT_FUNCS[name](av)
-            except (OverflowError, ValueError):
-                value = math.inf
-            if name == "tan" and abs(math.cos(av)) < 1e-15:
-                value = math.inf
-            value = _check_constant(value, part, text)
-        out = ALLOWED_FUNCTIONS[name](arg)
-        return out, value
+        return _call(node, symbols, text, depth, part)
     raise ExpressionError(f"construct {type(node).__name__!r} not allowed in {_shown(text)}")
 
 
