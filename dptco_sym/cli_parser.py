@@ -10,6 +10,11 @@ import sys
 
 from . import __version__
 from . import cli_commands as cmd
+from .batch import VARIATIONS, make_runs
+from .design import DesignSettings
+from .export import FORMATS
+from .frontier import GAIN_NAMES
+from .simulate import METHODS, NEWTON_SCHEMES, SimulationSettings
 
 DEFAULT_RUNS = 10   #: batch --runs
 JSON_HELP = "print one JSON document on stdout (keys: docs/cli.md; default: a readable table)"
@@ -51,8 +56,6 @@ def _defaults(cls) -> dict:
 
 
 def _add_regressor(sub) -> None:
-    from .export import FORMATS
-
     r = _parser(sub, "regressor", "symbolic regressor export",
                 "Derive C(q, qdot) from the mass matrix, check Properties 1-2 and print the regressor "
                 "Omega with M(q) x1 + C(q, qdot) x2 = Omega(q, qdot, x1, x2) theta.", cmd.cmd_regressor)
@@ -70,8 +73,6 @@ def _add_verify(sub) -> None:
 
 
 def _add_design(sub) -> None:
-    from .design import DesignSettings
-
     dflt = _defaults(DesignSettings)
     d = _parser(sub, "design", "certified gains by NLP (Ipopt)",
                 "Find gains satisfying DC1-DC4 (the corrected ones by default) with a relative margin on "
@@ -99,8 +100,6 @@ def _add_design(sub) -> None:
 
 
 def _add_simulate(sub) -> None:
-    from .simulate import METHODS, NEWTON_SCHEMES, SimulationSettings
-
     dflt = _defaults(SimulationSettings)
     s = _parser(sub, "simulate", "closed-loop run",
                 "Integrate the closed loop from t0 through the prescribed time T to t_end and write "
@@ -139,9 +138,6 @@ def _add_reproduce(sub) -> None:
 
 
 def _add_batch(sub) -> None:
-    from .batch import VARIATIONS, make_runs
-    from .simulate import METHODS
-
     dflt = {k: v.default for k, v in inspect.signature(make_runs).parameters.items()}
     b = _parser(sub, "batch", "many runs of one scenario in parallel (local processes)",
                 "Simulate variations of one scenario in parallel; every run's record (what was varied "
@@ -165,9 +161,6 @@ def _add_batch(sub) -> None:
 
 
 def _add_certify(sub) -> None:
-    from .certify import GAIN_NAMES
-    from .design import DesignSettings
-
     c = _parser(sub, "certify", "check the paper's claims on the scenario",
                 "Check Lemma 3's identities, sandwich bounds and derivative inequalities on the scenario "
                 "(symbolic, exact or sampled+ipopt, as labelled), along a trajectory, and the gain frontier.",
