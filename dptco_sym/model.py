@@ -124,7 +124,7 @@ class ELModel:
             return False
         if not self._spot_check(C, Omega):
             return False
-        self.C, self.Omega, self.skew_symmetric = C, Omega, True
+        self.C, self.Omega = C, Omega
         return True
 
     def _spot_check(self, C: sp.Matrix, Omega: sp.Matrix, points: int = 2) -> bool:
@@ -234,17 +234,29 @@ class ELModel:
         return sp.Matrix(self.n, self.n, lambda i, j: sum(
             sp.diff(self.M[i, j], self.q[k]) * self.qdot[k] for k in range(self.n)))
 
-    def _check_property_1(self) -> None:
+    def _property_1_violation(self) -> tuple[int, int, sp.Expr] | None:
+        """The first entry [i][j] (i <= j) where (Mdot - 2C) + (Mdot - 2C)^T is not zero, or None."""
         S = self.M_dot - 2 * self.C
         syms = self.q + self.qdot + self.theta
         for i in range(self.n):
             for j in range(i, self.n):
                 if not _is_zero(S[i, j] + S[j, i], syms, self._rng):
-                    raise ModelError(
-                        f"model {self.name}: Property 1 fails: Mdot - 2C is not skew-symmetric; "
-                        f"(Mdot - 2C) + (Mdot - 2C)^T has entry [{i}][{j}] = {sp.simplify(S[i, j] + S[j, i])} "
-                        "(give no coriolis to use Christoffel symbols)")
-        self.skew_symmetric = True
+                    return i, j, S[i, j] + S[j, i]
+        return None
+
+    @property
+    def skew_symmetric(self) -> bool:
+        """Property 1 for the current M and C: Mdot - 2C is skew-symmetric (checked, not remembered)."""
+        return self._property_1_violation() is None
+
+    def _check_property_1(self) -> None:
+        bad = self._property_1_violation()
+        if bad is not None:
+            i, j, entry = bad
+            raise ModelError(
+                f"model {self.name}: Property 1 fails: Mdot - 2C is not skew-symmetric; "
+                f"(Mdot - 2C) + (Mdot - 2C)^T has entry [{i}][{j}] = {sp.simplify(entry)} "
+                "(give no coriolis to use Christoffel symbols)")
 
     def _derive_regressor(self) -> sp.Matrix:
         lhs = self.M * sp.Matrix(self.x1) + self.C * sp.Matrix(self.x2)

@@ -1,6 +1,7 @@
 """The symbolic model layer (M, C, Omega, Properties 1-2) against independent derivations."""
 from __future__ import annotations
 
+import copy
 import subprocess
 
 import numpy as np
@@ -37,6 +38,20 @@ def test_two_link_christoffel_equals_printed_coriolis_and_properties():
     assert (m.christoffel_coriolis(m.M) - m.C).applyfunc(sp.simplify) == sp.zeros(2, 2)
     assert m.regressor_checks() == {"remainder_zero": True, "hessian_in_theta_zero": True,
                                     "zero_at_rest": True, "skew_symmetric": True}
+
+
+def test_the_property_checks_detect_a_wrong_coriolis_matrix():
+    """C replaced after construction (the constructor would refuse it): a symmetric change A of C
+    makes (Mdot - 2C) + (Mdot - 2C)^T = -4A nonzero (Property 1 fails); a skew-symmetric change K
+    keeps Property 1 but breaks M x1 + C x2 = Omega theta (the remainder is K x2)."""
+    qd1 = sp.Symbol("q1_dot", real=True)
+    for change, skew, remainder in ((sp.Matrix([[qd1, 0], [0, 0]]), False, False),
+                                    (sp.Matrix([[0, qd1], [-qd1, 0]]), True, False)):
+        m = copy.copy(two_link())
+        m.C = m.C + change
+        checks = m.regressor_checks()
+        assert checks["skew_symmetric"] is skew and m.skew_symmetric is skew
+        assert checks["remainder_zero"] is remainder
 
 
 # ------------------------------------------------------------------ bad models
