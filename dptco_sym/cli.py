@@ -40,15 +40,16 @@ def _one_line(exc: BaseException) -> str:
     return text if len(text) <= 2000 else text[:1997] + "..."
 
 
-def _signal_handlers():
+def _signal_handlers(log):
     """SIGINT and SIGTERM raise :class:`Interrupted` (a KeyboardInterrupt) in the main thread, so
-    every verb stops at its next Python-level check, writes what it has, and exits 128 + signal."""
+    every verb stops at its next Python-level check, writes what it has, and exits 128 + signal;
+    the signal is noted in ``log`` (a :class:`~dptco_sym.errors.SignalLog`)."""
     import signal
 
-    from .errors import Interrupted, note_signal
+    from .errors import Interrupted
 
     def handler(signum, frame):
-        note_signal(signum)
+        log.note(signum)
         raise Interrupted(signum)
 
     old = {}
@@ -58,12 +59,12 @@ def _signal_handlers():
     return old
 
 
-def _failed(exc: ComputationError, args) -> int:
+def _failed(exc: ComputationError, args, log) -> int:
     """A failed computation: the reason (or the interrupt behind it), the partial JSON document."""
-    from .errors import Interrupted, pending_signal
+    from .errors import Interrupted
 
-    if pending_signal() is not None:   # the failure is the interrupt (e.g. Ipopt stopped by it)
-        sig = Interrupted(pending_signal())
+    if log.signum is not None:   # the failure is the interrupt (e.g. Ipopt stopped by it)
+        sig = Interrupted(log.signum)
         print(f"interrupted by {sig.signal_name}", file=sys.stderr)
         return sig.exit_code
     print(f"failed: {_one_line(exc.reason)}", file=sys.stderr)
@@ -87,7 +88,7 @@ def _interrupted(exc: KeyboardInterrupt) -> int:
     return 128 + signum
 
 
-def _exit_code(exc: BaseException, args, debug: bool) -> int:
+def _exit_code(exc: BaseException, args, debug: bool, log) -> int:
     """The one-line message and exit code of an exception that ended a verb (see the module docstring)."""
     from .errors import InputError, as_interrupt
 
@@ -104,7 +105,7 @@ def _exit_code(exc: BaseException, args, debug: bool) -> int:
         print(f"error: {where}: {_one_line(exc)}", file=sys.stderr)
         return 2
     if isinstance(exc, ComputationError):
-        return _failed(exc, args)
+        return _failed(exc, args, log)
     if isinstance(exc, KeyboardInterrupt):
         return _interrupted(exc)
     if isinstance(exc, ArithmeticError):   # overflow of the problem constants for extreme but legal numbers
@@ -131,7 +132,7 @@ def main(argv=None) -> int:
     130 / 143 interrupted by SIGINT / SIGTERM (partial results written where the verb has any)."""
     import signal
 
-    from .errors import note_signal
+    from .errors import signal_log
     from .validate import SYMBOLIC_BUDGET_S, validate_args
 
     argv = list(sys.argv[1:] if argv is None else argv)
@@ -143,22 +144,22 @@ def main(argv=None) -> int:
     parser.add_argument("--symbolic-budget", type=float, metavar="SECONDS",
                         help="wall-clock budget of a custom model's symbolic derivation "
                              f"(default {SYMBOLIC_BUDGET_S:g}; 0: none)")
-    note_signal(None)
     _one_line_usage_errors(parser)
-    old = _signal_handlers()
-    args = None
-    try:
-        args = parser.parse_args(argv)
-        validate_args(args)
-        return args.func(args)
-    except SystemExit:
-        raise
-    except BaseException as exc:
-        return _exit_code(exc, args, debug)
-    finally:
-        for sig, h in old.items():
-            with contextlib.suppress(ValueError, OSError, TypeError):
-                signal.signal(sig, h)
+    with signal_log() as log:   # this command's record of SIGINT/SIGTERM
+        old = _signal_handlers(log)
+        args = None
+        try:
+            args = parser.parse_args(argv)
+            validate_args(args)
+            return args.func(args)
+        except SystemExit:
+            raise
+        except BaseException as exc:
+            return _exit_code(exc, args, debug, log)
+        finally:
+            for sig, h in old.items():
+                with contextlib.suppress(ValueError, OSError, TypeError):
+                    signal.signal(sig, h)
 
 
 def _report(debug: bool) -> None:

@@ -10,7 +10,10 @@
 """
 from __future__ import annotations
 
+import contextlib
+import contextvars
 import signal
+from dataclasses import dataclass
 
 
 class InputError(ValueError):
@@ -95,22 +98,45 @@ def _short(got: object, limit: int = 200) -> str:
     return text if len(text) <= limit else text[: limit - 3] + "..."
 
 
-class _Pending:
-    """The last SIGINT/SIGTERM a handler saw. CasADi reports an interrupt inside its own calls as a
-    RuntimeError mentioning KeyboardInterrupt, which loses the signal number; the CLI's handler
-    records it here (signals are process-wide, so this one piece of state is too)."""
+@dataclass
+class SignalLog:
+    """The last SIGINT/SIGTERM a handler saw while one command runs. CasADi reports an interrupt
+    inside its own calls as a RuntimeError mentioning KeyboardInterrupt, which loses the signal
+    number; the CLI's handler records it here. The CLI opens one log per command
+    (:func:`signal_log`); outside one, nothing is recorded."""
 
     signum: int | None = None
 
+    def note(self, signum: int | None) -> None:
+        self.signum = None if signum is None else int(signum)
+
+
+_CURRENT_LOG: contextvars.ContextVar[SignalLog | None] = contextvars.ContextVar("dptco_signal_log", default=None)
+
+
+@contextlib.contextmanager
+def signal_log():
+    """A fresh :class:`SignalLog` for the duration of one command (the context the handlers and
+    :func:`as_interrupt` read)."""
+    log = SignalLog()
+    token = _CURRENT_LOG.set(log)
+    try:
+        yield log
+    finally:
+        _CURRENT_LOG.reset(token)
+
 
 def note_signal(signum: int | None) -> None:
-    """Record a received signal (None: forget it, at the start of a command)."""
-    _Pending.signum = None if signum is None else int(signum)
+    """Record a received signal in the current command's log (None: forget it)."""
+    log = _CURRENT_LOG.get()
+    if log is not None:
+        log.note(signum)
 
 
 def pending_signal() -> int | None:
-    """The signal noted since the command started, if any."""
-    return _Pending.signum
+    """The signal noted since the current command started, if any."""
+    log = _CURRENT_LOG.get()
+    return None if log is None else log.signum
 
 
 def as_interrupt(exc: BaseException) -> Interrupted | None:
@@ -119,10 +145,10 @@ def as_interrupt(exc: BaseException) -> Interrupted | None:
     if isinstance(exc, Interrupted):
         return exc
     if isinstance(exc, KeyboardInterrupt):
-        return Interrupted(_Pending.signum or signal.SIGINT)
-    if isinstance(exc, RuntimeError) and ("KeyboardInterrupt" in str(exc) or _Pending.signum is not None):
+        return Interrupted(pending_signal() or signal.SIGINT)
+    if isinstance(exc, RuntimeError) and ("KeyboardInterrupt" in str(exc) or pending_signal() is not None):
         # CasADi turns an interrupt inside its call into a RuntimeError (e.g. CV_RHSFUNC_FAIL)
-        return Interrupted(_Pending.signum or signal.SIGINT)
+        return Interrupted(pending_signal() or signal.SIGINT)
     if isinstance(exc, SystemError):   # raised by the handler inside a C extension's callback
         inner = exc.__cause__ or exc.__context__
         if inner is not None and inner is not exc:
