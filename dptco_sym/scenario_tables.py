@@ -178,11 +178,14 @@ def _simulation(root: _Table, schedule: Schedule) -> SimulationSpec:
             raise t.err("closest", f"a distance to T of at least {c_lo:.3g} (64 units in the last place of "
                         f"T + t0 = {T_end:g}: a smaller one puts the last pre-T point at T itself in floating "
                         "point)", c)
+    from .simulate import SimulationSettings  # the one place the integrator defaults are written
+
+    default = {f.name: f.default for f in dataclasses.fields(SimulationSettings)}
     return SimulationSpec(
         t_end=t_end,
-        rtol=t.number("rtol", 1e-10, lo=1e-15, hi=1e-2),
-        atol=t.number("atol", 1e-12, lo=1e-300, hi=1.0),
-        closest=t.number("closest", 1e-9, lo=c_lo, hi=schedule.T, hi_open=True),
+        rtol=t.number("rtol", default["rtol"], lo=1e-15, hi=1e-2),
+        atol=t.number("atol", default["atol"], lo=1e-300, hi=1.0),
+        closest=t.number("closest", default["closest"], lo=c_lo, hi=schedule.T, hi_open=True),
     )
 
 

@@ -104,12 +104,12 @@ class InitialSpec:
 
 @dataclass(frozen=True)
 class SimulationSpec:
-    """Horizon and integrator tolerances."""
+    """Horizon and integrator tolerances (defaults: those of simulate.SimulationSettings)."""
 
     t_end: float
-    rtol: float = 1e-10
-    atol: float = 1e-12
-    closest: float = 1e-9
+    rtol: float
+    atol: float
+    closest: float
 
 
 @dataclass(frozen=True)
