@@ -126,13 +126,6 @@ def signal_log():
         _CURRENT_LOG.reset(token)
 
 
-def note_signal(signum: int | None) -> None:
-    """Record a received signal in the current command's log (None: forget it)."""
-    log = _CURRENT_LOG.get()
-    if log is not None:
-        log.note(signum)
-
-
 def pending_signal() -> int | None:
     """The signal noted since the current command started, if any."""
     log = _CURRENT_LOG.get()

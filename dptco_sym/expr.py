@@ -66,9 +66,6 @@ _BINOPS = {
     ast.Div: lambda a, b: a / b,
     ast.Pow: lambda a, b: a**b,
 }
-_BINOP_TEXT = {ast.Add: "+", ast.Sub: "-", ast.Mult: "*", ast.Div: "/", ast.Pow: "**"}
-
-
 class ExpressionError(InputError):
     """An expression outside the whitelist or the limits; the message says which part."""
 
