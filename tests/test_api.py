@@ -46,6 +46,20 @@ def test_all_names_the_api_and_the_functions_survive_submodule_imports():
         assert not isinstance(obj, type(sys)), f"dptco_sym.{name} is a module, not the API object"
 
 
+def test_the_result_arrays_are_the_documented_trajectory_arrays():
+    """SimulationResult's arrays are derived from the simulator's result: they must stay the
+    arrays docs/cli.md promises in trajectory.npz, in that order."""
+    import dataclasses
+
+    from dptco_sym.api_result import TRAJECTORY_KEYS
+
+    documented = ("t", "y", "varpi", "v", "qdot", "tau", "theta_hat", "ybar_error", "global_gradient",
+                  "z_star", "pre_T")
+    assert documented == TRAJECTORY_KEYS
+    names = [f.name for f in dataclasses.fields(dptco_sym.SimulationResult)]
+    assert names == ["success", "status", "message", *documented, "summary", "extra"]
+
+
 def test_one_liner_from_the_issue_prints_true_and_honours_t_end():
     code = ("import dptco_sym as d; r = d.simulate('examples/paper.toml'); print(r.success); "
             "print(float(r.t[-1]))")
