@@ -27,6 +27,15 @@ MAX_RK4_STEPS = 10**9     #: most RK4 steps a run may ask for ((T - stop) / h)
 _SOLVER_NAME = re.compile(r"^[a-z][a-z0-9_]{0,31}$")
 
 
+#: the ranges of the design settings and their flags (None: not given): one table for the flag
+#: check before a verb starts and for DesignSettings.__post_init__
+DESIGN_RANGES = {
+    "margin": ("--margin", "a relative margin in (0, 10)", dict(lo=0.0, hi=10.0, hi_open=True)),
+    "iota": ("--iota", "a value in (2, 100] (DC1)", dict(lo=2.0, hi=100.0)),
+    "k2_cap": ("--k2-cap", "a finite cap > 0 on max_i k2 (at most 1e30)", dict(lo=0.0, hi=1e30)),
+}
+
+
 def _finite(flag: str, value, expected: str, *, lo=None, lo_open=True, hi=None, hi_open=False) -> float:
     if value is None:
         return value
@@ -180,10 +189,8 @@ def validate_args(args) -> None:
     _integer("--max-steps", g("max_steps"), 1, MAX_STEPS, "CVODES steps per segment")
     check_linear_solver(g("linear_solver"))
     _finite("--t-end", g("t_end"), "a finite end time", lo=-1e6, hi=2e6)
-    _finite("--margin", g("margin"), "a relative margin in (0, 10)", lo=0.0, hi=10.0, hi_open=True)
-    if g("iota") is not None:
-        _finite("--iota", g("iota"), "a value in (2, 100] (DC1)", lo=2.0, hi=100.0)
-    _finite("--k2-cap", g("k2_cap"), "a finite cap > 0 on max_i k2 (at most 1e30)", lo=0.0, hi=1e30)
+    for name, (flag, expected, bounds) in DESIGN_RANGES.items():
+        _finite(flag, g(name), expected, **bounds)
     _integer("--workers", g("workers"), 1, MAX_WORKERS, "worker processes")
     _finite("--symbolic-budget", g("symbolic_budget"), "a budget in seconds in [0, 1e6] (0: none)", lo=0.0,
             lo_open=False, hi=1e6)
@@ -269,11 +276,8 @@ def check_design_settings(s) -> None:
     w = "design settings"
     if s.objective not in OBJECTIVES:
         raise SettingError("objective (--objective)", f"one of {', '.join(OBJECTIVES)}", s.objective, where=w)
-    _finite("margin (--margin)", s.margin, "a relative margin in (0, 10)", lo=0.0, hi=10.0, hi_open=True)
-    if s.iota is not None:
-        _finite("iota (--iota)", s.iota, "a value in (2, 100] (DC1)", lo=2.0, hi=100.0)
-    if s.k2_cap is not None:
-        _finite("k2_cap (--k2-cap)", s.k2_cap, "a finite cap > 0 on max_i k2 (at most 1e30)", lo=0.0, hi=1e30)
+    for name, (flag, expected, bounds) in DESIGN_RANGES.items():
+        _finite(f"{name} ({flag})", getattr(s, name), expected, **bounds)
     if s.objective == "c" and s.k2_cap is None:
         raise SettingError("k2_cap (--k2-cap)", "a cap on max_i k2 with objective c (the infimum of c is not "
                            "attained)", where=w)
