@@ -19,9 +19,9 @@ Z_STAR = np.array([-1.0 / 12.0, -1.0 / 6.0])
 
 
 def test_doctests_of_the_api_and_the_package_run():
-    from dptco_sym import api, batch
+    from dptco_sym import api, api_result, batch
 
-    for module in (api, batch, dptco_sym):
+    for module in (api, api_result, batch, dptco_sym):
         res = doctest.testmod(module, optionflags=doctest.ELLIPSIS | doctest.NORMALIZE_WHITESPACE)
         assert res.attempted > 0 and res.failed == 0, module.__name__
 
@@ -44,6 +44,20 @@ def test_all_names_the_api_and_the_functions_survive_submodule_imports():
     for name in dptco_sym.__all__:
         obj = getattr(dptco_sym, name)
         assert not isinstance(obj, type(sys)), f"dptco_sym.{name} is a module, not the API object"
+
+
+def test_the_result_arrays_are_the_documented_trajectory_arrays():
+    """SimulationResult's arrays are derived from the simulator's result: they must stay the
+    arrays docs/cli.md promises in trajectory.npz, in that order."""
+    import dataclasses
+
+    from dptco_sym.api_result import TRAJECTORY_KEYS
+
+    documented = ("t", "y", "varpi", "v", "qdot", "tau", "theta_hat", "ybar_error", "global_gradient",
+                  "z_star", "pre_T")
+    assert documented == TRAJECTORY_KEYS
+    names = [f.name for f in dataclasses.fields(dptco_sym.SimulationResult)]
+    assert names == ["success", "status", "message", *documented, "summary", "extra"]
 
 
 def test_one_liner_from_the_issue_prints_true_and_honours_t_end():
