@@ -79,16 +79,9 @@ class Objective(Protocol):
         """The :class:`~dptco_sym.scope.ObjectiveScope` of a non-quadratic objective (None if quadratic)."""
 
 
-@dataclass(frozen=True)
-class SourceSeeking:
-    """The paper's local objectives, one per agent (arrays have one row per agent)."""
-
-    s1: np.ndarray        # (N,)
-    s2: np.ndarray        # (N,)
-    source: np.ndarray    # (n,)
-    offsets: np.ndarray   # (N, n) formation omega^i
-    y0: np.ndarray        # (N, n) initial physical positions
-    kind: ClassVar[str] = "source_seeking"
+class AgentConstants:
+    """Sizes and the network values of Assumption 3 from the per-agent constants of an objective
+    with per-agent arrays ``s1`` and a ``source`` (remark after Assumption 3: min and max over agents)."""
 
     @property
     def n_agents(self) -> int:
@@ -97,6 +90,28 @@ class SourceSeeking:
     @property
     def n(self) -> int:
         return len(self.source)
+
+    @property
+    def rho_c(self) -> float:
+        """Network value: min over agents."""
+        return float(self.rho_c_per_agent.min())
+
+    @property
+    def varrho_c(self) -> float:
+        """Network value: max over agents."""
+        return float(self.varrho_c_per_agent.max())
+
+
+@dataclass(frozen=True)
+class SourceSeeking(AgentConstants):
+    """The paper's local objectives, one per agent (arrays have one row per agent)."""
+
+    s1: np.ndarray        # (N,)
+    s2: np.ndarray        # (N,)
+    source: np.ndarray    # (n,)
+    offsets: np.ndarray   # (N, n) formation omega^i
+    y0: np.ndarray        # (N, n) initial physical positions
+    kind: ClassVar[str] = "source_seeking"
 
     @property
     def quadratic(self) -> bool:
@@ -112,16 +127,6 @@ class SourceSeeking:
     def varrho_c_per_agent(self) -> np.ndarray:
         """Lipschitz constant of each gradient: largest Hessian eigenvalue 2 (s1 + s2)."""
         return 2.0 * (self.s1 + self.s2)
-
-    @property
-    def rho_c(self) -> float:
-        """Network value: min over agents (remark after Assumption 3)."""
-        return float(self.rho_c_per_agent.min())
-
-    @property
-    def varrho_c(self) -> float:
-        """Network value: max over agents."""
-        return float(self.varrho_c_per_agent.max())
 
     # values ------------------------------------------------------------
     def _linear_term(self) -> np.ndarray:

@@ -23,7 +23,7 @@ import numpy as np
 import sympy as sp
 
 from .errors import ComputationError, ScenarioError, SettingError
-from .objective import NewtonOptimumMixin
+from .objective import AgentConstants, NewtonOptimumMixin
 
 
 @dataclass(frozen=True)
@@ -86,7 +86,7 @@ def _np_dot(u, v):
 
 
 @dataclass(frozen=True)
-class RobustSourceSeeking(NewtonOptimumMixin):
+class RobustSourceSeeking(AgentConstants, NewtonOptimumMixin):
     """Pseudo-Huber source seeking (module docstring); arrays have one row per agent."""
 
     s1: np.ndarray        # (N,) weight of the pseudo-Huber distance to the source
@@ -106,14 +106,6 @@ class RobustSourceSeeking(NewtonOptimumMixin):
             raise ComputationError(f"the symbolic proof of the pseudo-Huber Hessian bounds failed for n = {self.n}")
 
     @property
-    def n_agents(self) -> int:
-        return len(self.s1)
-
-    @property
-    def n(self) -> int:
-        return len(self.source)
-
-    @property
     def quadratic(self) -> bool:
         return False
 
@@ -130,14 +122,6 @@ class RobustSourceSeeking(NewtonOptimumMixin):
     def varrho_c_per_agent(self) -> np.ndarray:
         """2 s2^i + s1^i sup lambda_max(Hess phi) = 2 s2^i + s1^i (attained at the source)."""
         return 2.0 * self.s2 + self.s1 * float(self.proof.lambda_max)
-
-    @property
-    def rho_c(self) -> float:
-        return float(self.rho_c_per_agent.min())
-
-    @property
-    def varrho_c(self) -> float:
-        return float(self.varrho_c_per_agent.max())
 
     # values ------------------------------------------------------------
     def _u(self, ybar):
