@@ -36,9 +36,9 @@ def late_phase_spectrum(cl: ClosedLoop, ell: float = ELL_LATE) -> np.ndarray:
     return np.linalg.eigvals(_late_jacobian(cl, ell))
 
 
-def late_phase_rate(cl: ClosedLoop, ell: float = ELL_LATE) -> float:
+def late_phase_rate(cl: ClosedLoop, ell: float = ELL_LATE, method: str = "auto") -> float:
     """Largest real part of :func:`late_phase_spectrum`: > 0 means growing scaled errors."""
-    return late_phase(cl, ell).rate
+    return late_phase(cl, ell, method).rate
 
 
 @dataclass(frozen=True)
@@ -56,8 +56,18 @@ class LatePhase:
         return "bounded" if self.accuracy < 1e-6 else "undecided"
 
 
-def late_phase(cl: ClosedLoop, ell: float = ELL_LATE) -> LatePhase:
-    """The growth rate of :func:`late_phase_spectrum` with its floating-point accuracy."""
+def late_phase(cl: ClosedLoop, ell: float = ELL_LATE, method: str = "auto") -> LatePhase:
+    """The growth rate of :func:`late_phase_spectrum` with its floating-point accuracy.
+
+    ``method``: ``dense`` (the eigenvalues of the whole Jacobian, O(N^3)), ``modal`` (mode by mode of
+    the Laplacian, dptco_sym.modal: identical agents only, O(N) small eigenproblems after the
+    Laplacian's eigenvalues) or ``auto`` (modal where the agents are identical, dense otherwise)."""
+    from .modal import identical_agents, modal_late_phase
+
+    if method not in ("auto", "dense", "modal"):
+        raise ValueError(f"method must be auto, dense or modal, got {method!r}")
+    if method == "modal" or (method == "auto" and identical_agents(cl)):
+        return modal_late_phase(cl, ell)
     A = _late_jacobian(cl, ell)
     return LatePhase(float(np.linalg.eigvals(A).real.max()),
                      float(100 * np.finfo(float).eps * np.linalg.norm(A, 1)))

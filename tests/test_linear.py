@@ -19,8 +19,8 @@ def _system(n_agents: int, edges, y0):
 
 
 def _two_agents(lam: float) -> float:
-    """The rate of one Laplacian eigenvalue: two agents joined by an edge of weight lam / 2."""
-    return late_phase_rate(ClosedLoop(_system(2, [[0, 1, lam / 2]], [[1.0, -2.0], [-1.0, 2.0]])))
+    """The rate of one Laplacian eigenvalue: two agents joined by an edge of weight lam / 2 (dense)."""
+    return late_phase_rate(ClosedLoop(_system(2, [[0, 1, lam / 2]], [[1.0, -2.0], [-1.0, 2.0]])), method="dense")
 
 
 def _centred(N: int, seed: int) -> list:
@@ -35,7 +35,7 @@ def test_rate_decouples_over_the_laplacian_spectrum():
     largest two-agent rate over its nonzero Laplacian eigenvalues (an independent computation)."""
     N = 8
     edges = [[i, (i + k) % N, 1.0] for i in range(N) for k in (1, 3)]
-    full = late_phase_rate(ClosedLoop(_system(N, edges, _centred(N, 1))))
+    full = late_phase_rate(ClosedLoop(_system(N, edges, _centred(N, 1))), method="dense")
     lams = {round(4 - 2 * np.cos(2 * np.pi * k / N) - 2 * np.cos(6 * np.pi * k / N), 12) for k in range(1, N)}
     by_eigenvalue = max(_two_agents(lam) for lam in lams)
     assert abs(full - by_eigenvalue) < 1e-8

@@ -1,0 +1,118 @@
+"""The late phase of the mu-clock loop mode by mode of the Laplacian: cheap for any N.
+
+With identical agents (same gains, robot parameters, reference position z* + omega^i and objective
+Hessian H^i), the scaled loop's Jacobian at its late-phase equilibrium (linear.py) is
+``J = I_N kron A_0 + L kron K`` plus the arrowhead of the auxiliary mean m: A_0 is one agent's
+Jacobian without the graph term, K the Jacobian in ``(L X_r)_i``. The Laplacian's orthonormal
+eigenvectors block-diagonalise it, so its spectrum is the union over the eigenvalues lambda_k > 0 of
+the spectra of ``A(lambda_k) = A_0 + lambda_k K`` (one agent's size, 4 n + p), plus the consensus
+block: ``A(0)`` with m appended, ``dm/ds = (iota g + 1)(e~_v - m)`` along psi_1. The late-phase
+rate is then the largest real part over these small matrices: O(N) small eigenproblems instead of a
+dense one of size N (4 n + p) + n.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+
+from .closed_loop import ClosedLoop
+from .linear import ELL_LATE, LatePhase
+
+_DEG = 3   #: the weighted degree's row in the per-agent data column par_i (closed_loop._agent_data)
+
+
+@dataclass(frozen=True)
+class ModalLoop:
+    """One agent's late-phase Jacobian split as ``A(lambda) = A_0 + lambda K`` (eq:tilde_e_r in s)."""
+
+    A0: np.ndarray        #: d f_a / d x_i without the graph term (weighted degree set to 0)
+    K: np.ndarray         #: d f_a / d (L X_r)_i times d X_r / d x_i
+    A_m: np.ndarray       #: d f_a / d m (the e~_v rows: -iota g)
+    d_m: float            #: d(dm/ds)/d(mean e~_v) = iota g + 1
+    ev_cols: slice        #: where e~_v sits in x_i
+
+    def mode(self, lam: float) -> np.ndarray:
+        """A(lambda) for a nonzero Laplacian eigenvalue lambda."""
+        return self.A0 + lam * self.K
+
+    def consensus(self) -> np.ndarray:
+        """The psi_1 block: A(0) with the auxiliary mean m (its own row and column) appended."""
+        nx, n = self.A0.shape[0], self.A_m.shape[1]
+        B = np.zeros((nx + n, nx + n))
+        B[:nx, :nx] = self.A0
+        B[:nx, nx:] = self.A_m
+        B[nx:, self.ev_cols] = self.d_m * np.eye(n)
+        B[nx:, nx:] = -self.d_m * np.eye(n)
+        return B
+
+
+def identical_agents(cl: ClosedLoop) -> bool:
+    """True when the agents' data columns par_i agree apart from the weighted degree."""
+    P = np.array(cl._agent_data["P"])
+    rest = np.delete(P, _DEG, axis=0)
+    return bool(np.allclose(rest, rest[:, :1], rtol=0, atol=0))
+
+
+def modal_loop(cl: ClosedLoop, ell: float = ELL_LATE) -> ModalLoop:
+    """A_0, K, A_m of :class:`ModalLoop` from the per-agent function f_a (ClosedLoop.scaled_mapped)
+    at x_i = 0, nbr_i = 0, m = 0 and the given ell; ValueError if the agents are not identical."""
+    if not identical_agents(cl):
+        raise ValueError("the per-mode late phase needs identical agents (gains, robots, z* + omega^i, H^i)")
+    f, _, _ = cl._agent_scaled
+    n, p = cl.layout.n, cl.layout.p
+    nx = 4 * n + p
+    par = np.array(cl._agent_data["P"])[:, 0].copy()
+    par[_DEG] = 0.0          # (L X_r)_i = deg_i X_r^i - nbr_i: with deg 0 the graph term is -nbr_i
+    x, nbr, m = ca.SX.sym("x", nx), ca.SX.sym("nbr", n), ca.SX.sym("m", n)
+    dx = f(x, nbr, ell, m, par)
+    jac = ca.Function("modal", [x, nbr, m], [ca.jacobian(dx, x), ca.jacobian(dx, nbr), ca.jacobian(dx, m)])
+    A0, J_nbr, A_m = (np.array(a) for a in jac(np.zeros(nx), np.zeros(n), np.zeros(n)))
+    P_r = np.zeros((n, nx))
+    P_r[:, 0:n] = np.eye(n)            # X_r = e~_varpi + e~_s1
+    P_r[:, 2 * n:3 * n] = np.eye(n)
+    e = ca.SX.sym("ell")
+    g_ell = float(ca.Function("g", [e], [cl.system.schedule.casadi_g_of_ell(e)])(ell))
+    return ModalLoop(A0, -J_nbr @ P_r, A_m, cl.gains.iota * g_ell + 1.0, slice(n, 2 * n))
+
+
+def modal_spectrum(cl: ClosedLoop, ell: float = ELL_LATE, eigenvalues=None) -> np.ndarray:
+    """The eigenvalues of the late-phase Jacobian (linear.late_phase_spectrum), mode by mode."""
+    ml = modal_loop(cl, ell)
+    lams = cl.system.graph.eigenvalues if eigenvalues is None else np.asarray(eigenvalues)
+    parts = [np.linalg.eigvals(ml.consensus())]
+    parts += [np.linalg.eigvals(ml.mode(lam)) for lam in np.sort(lams)[1:]]
+    return np.concatenate(parts)
+
+
+def modal_late_phase(cl: ClosedLoop, ell: float = ELL_LATE) -> LatePhase:
+    """linear.late_phase by Laplacian modes: the largest real part over the per-mode matrices, with
+    the accuracy 100 eps max ||block||_1 (||A_0 + lambda K||_1 is convex in lambda, so over the
+    Laplacian spectrum it is largest at lambda_2 or lambda_N)."""
+    ml = modal_loop(cl, ell)
+    lams = np.sort(cl.system.graph.eigenvalues)
+    rate = max(float(np.linalg.eigvals(ml.consensus()).real.max()),
+               max(float(np.linalg.eigvals(ml.mode(lam)).real.max()) for lam in lams[1:]))
+    norm = max(np.linalg.norm(ml.consensus(), 1), np.linalg.norm(ml.mode(lams[-1]), 1),
+               np.linalg.norm(ml.mode(lams[1]), 1))
+    return LatePhase(rate, float(100 * np.finfo(float).eps * norm))
+
+
+def mode_rate(ml: ModalLoop, lam: float) -> float:
+    """Largest real part of A(lambda): the growth rate in s of the scaled errors along a Laplacian
+    eigenvector with eigenvalue lambda (zero when the late phase is bounded there)."""
+    return float(np.linalg.eigvals(ml.mode(lam)).real.max())
+
+
+def bounded_window(ml: ModalLoop, lo: float = 1e-3, hi: float = 100.0, n: int = 2000,
+                   tol: float = 1e-9) -> tuple[float, float] | None:
+    """The interval of lambda (on a log grid in [lo, hi]) where mode_rate <= tol, if it is one interval."""
+    grid = np.geomspace(lo, hi, n)
+    ok = np.array([mode_rate(ml, lam) <= tol for lam in grid])
+    if not ok.any():
+        return None
+    idx = np.flatnonzero(ok)
+    if np.any(np.diff(idx) != 1):
+        return None
+    return float(grid[idx[0]]), float(grid[idx[-1]])
