@@ -35,6 +35,7 @@ from .lyapunov import (
     reachable_basis,
     symbolic_lyapunov,
 )
+from .modal import identical_agents
 from .simulate import SimulationResult, SimulationSettings, simulate
 from .solvers import progress_bar
 from .system import Gains, NetworkedSystem
@@ -332,7 +333,7 @@ def certify(system: NetworkedSystem, *, samples: int = 3000, starts: int = 6, ra
     return CertifyReport(claims, traj, front, bool(v.certified), v, design, sim, slacks, late)
 
 
-LATE_PHASE_MAX_STATES = 3000  #: dense eigenvalues beyond this would dominate certify's run time
+LATE_PHASE_MAX_STATES = 3000  #: dense eigenvalues beyond this would dominate certify's run time (agents that differ)
 
 
 def tau_bounded_claim(system: NetworkedSystem, gains: Gains, late: dict) -> TauClaim:
@@ -369,9 +370,10 @@ def tau_bounded_claim(system: NetworkedSystem, gains: Gains, late: dict) -> TauC
 
 
 def _late_phase(system: NetworkedSystem, gains: Gains) -> dict:
-    """The late-phase growth rate of the scaled errors and its verdict (linear.py)."""
+    """The late-phase growth rate of the scaled errors and its verdict (linear.py; mode by mode of the
+    Laplacian for identical agents, modal.py, at any N)."""
     cl = ClosedLoop(system, gains)
-    if cl.layout.n_scaled > LATE_PHASE_MAX_STATES:
+    if cl.layout.n_scaled > LATE_PHASE_MAX_STATES and not identical_agents(cl):   # dense eigenvalues only
         return {"rate": None, "verdict": None, "note": f"skipped: more than {LATE_PHASE_MAX_STATES} states"}
     lp = late_phase(cl)
     return {"rate": lp.rate, "accuracy": lp.accuracy, "verdict": lp.verdict}

@@ -1,0 +1,90 @@
+"""Steps per segment in the late phase of a scaling case: where the run to T - 1e-9 spends its steps.
+
+Runs the scaled method to T - START (an ordinary ``simulate``), then from that state integrates
+segments of one decade of the remaining time each (T - 1e-3 -> T - 1e-4 -> ... -> T - 1e-9) with the
+same integrator, printing per segment the steps, the CPU time, max |X| (the scaled errors) at its end
+and the growth exp(rate * Delta s) that the modal late-phase rate predicts. Stops after
+``--cpu-budget`` seconds of CPU in the late phase (what is missing is then extrapolated by the
+reader, not here). One JSON line per segment on stdout, a summary line last.
+
+    PYTHONPATH=$PWD python benchmarks/late_phase_steps.py --n 1000 --gains paper
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--n", type=int, required=True)
+    ap.add_argument("--gains", choices=["paper", "banded"], default="paper")
+    ap.add_argument("--start", type=float, default=1e-3, help="remaining time where the late phase starts")
+    ap.add_argument("--stop", type=float, default=1e-9)
+    ap.add_argument("--per-decade", type=int, default=1)
+    ap.add_argument("--cpu-budget", type=float, default=900.0)
+    ap.add_argument("--store", action="store_true",
+                    help="also store the lines in benchmarks/results.json (scaling.late_phase_paper)")
+    a = ap.parse_args()
+
+    from run_benchmarks import scaling_system
+
+    from dptco_sym.closed_loop import ClosedLoop
+    from dptco_sym.modal import modal_late_phase
+    from dptco_sym.simulate import SimulationSettings, scaled_integrator, simulate
+
+    system = scaling_system(a.n, a.gains)
+    cl = ClosedLoop(system)
+    rate = modal_late_phase(cl).rate
+    settings = SimulationSettings(t_end=system.schedule.T + 0.5, closest=a.start)
+    c0 = time.process_time()
+    res = simulate(system, settings)
+    X = np.asarray(res.scaled["X"][-1], dtype=float)
+    head = {"N": a.n, "gains": a.gains, "rate": rate, "to_start_cpu_s": time.process_time() - c0,
+            "to_start_steps": res.summary()["nsteps"], "start": a.start, "max_abs_X": float(np.abs(X).max())}
+    print(json.dumps(head), flush=True)
+    segments = []
+    sch = system.schedule
+    K = settings.points_per_segment
+    F = scaled_integrator(cl, settings, np.linspace(0, 1, K + 1)[1:])
+    decades = int(round(np.log10(a.start / a.stop)))
+    taus = np.geomspace(a.start, a.stop, decades * a.per_decade + 1)
+    s = [float(sch.s_of_remaining(t)) for t in taus]
+    total_cpu, total_steps = 0.0, 0
+    for k in range(len(taus) - 1):
+        rho = max(1.0, float(np.abs(X).max()))
+        c0 = time.process_time()
+        out = rho * np.asarray(F(x0=X / rho, p=np.r_[s[k + 1] - s[k], rho])["xf"])
+        cpu = time.process_time() - c0
+        X = out[:, -1]
+        steps = int(F.stats()["nsteps"])
+        total_cpu += cpu
+        total_steps += steps
+        segments.append({"from_T_minus": float(taus[k]), "to_T_minus": float(taus[k + 1]),
+                         "delta_s": s[k + 1] - s[k], "steps": steps, "cpu_s": cpu,
+                         "us_per_step": 1e6 * cpu / max(steps, 1), "max_abs_X_end": float(np.abs(X).max()),
+                         "growth_predicted": float(np.exp(rate * (s[k + 1] - s[k]))),
+                         "growth_observed": float(np.abs(X).max() / rho)})
+        print(json.dumps(segments[-1]), flush=True)
+        if total_cpu > a.cpu_budget:
+            break
+    end = {"late_cpu_s": total_cpu, "late_steps": total_steps, "reached_T_minus": float(taus[k + 1]),
+           "complete": bool(k == len(taus) - 2)}
+    print(json.dumps(end), flush=True)
+    if a.store:
+        from run_benchmarks import RESULTS
+
+        results = json.loads(RESULTS.read_text()) if RESULTS.exists() else {}
+        results.setdefault("scaling", {})["late_phase_paper"] = {"start": head, "segments": segments, "end": end}
+        RESULTS.write_text(json.dumps(results, indent=2, default=float) + "\n")
+
+
+if __name__ == "__main__":
+    main()
