@@ -30,6 +30,7 @@ def main() -> None:
     ap.add_argument("--stop", type=float, default=1e-9)
     ap.add_argument("--per-decade", type=int, default=1)
     ap.add_argument("--cpu-budget", type=float, default=900.0)
+    ap.add_argument("--state", help="an .npz file: reuse the state at T - start from it, or save it there")
     ap.add_argument("--store", action="store_true",
                     help="also store the lines in benchmarks/results.json (scaling.late_phase_paper)")
     a = ap.parse_args()
@@ -44,11 +45,20 @@ def main() -> None:
     cl = ClosedLoop(system)
     rate = modal_late_phase(cl).rate
     settings = SimulationSettings(t_end=system.schedule.T + 0.5, closest=a.start)
+    saved = Path(a.state) if a.state else None
     c0 = time.process_time()
-    res = simulate(system, settings)
-    X = np.asarray(res.scaled["X"][-1], dtype=float)
-    head = {"N": a.n, "gains": a.gains, "rate": rate, "to_start_cpu_s": time.process_time() - c0,
-            "to_start_steps": res.summary()["nsteps"], "start": a.start, "max_abs_X": float(np.abs(X).max())}
+    if saved and saved.exists():   # a state at T - start saved by an earlier run of the same case
+        blob = np.load(saved)
+        X, start_cpu, start_steps = blob["X"], float(blob["cpu"]), int(blob["steps"])
+    else:
+        res = simulate(system, settings)
+        X = np.asarray(res.scaled["X"][-1], dtype=float)
+        start_cpu, start_steps = time.process_time() - c0, int(res.summary()["nsteps"])
+        if saved:
+            np.savez(saved, X=X, cpu=start_cpu, steps=start_steps)
+    head = {"N": a.n, "gains": a.gains, "rate": rate, "to_start_cpu_s": start_cpu,
+            "to_start_steps": start_steps, "start": a.start, "max_abs_X": float(np.abs(X).max()),
+            "max_num_steps": settings.max_num_steps}
     print(json.dumps(head), flush=True)
     segments = []
     sch = system.schedule
@@ -61,7 +71,11 @@ def main() -> None:
     for k in range(len(taus) - 1):
         rho = max(1.0, float(np.abs(X).max()))
         c0 = time.process_time()
-        out = rho * np.asarray(F(x0=X / rho, p=np.r_[s[k + 1] - s[k], rho])["xf"])
+        try:
+            out = rho * np.asarray(F(x0=X / rho, p=np.r_[s[k + 1] - s[k], rho])["xf"])
+            failure = None
+        except RuntimeError as exc:   # e.g. CV_TOO_MUCH_WORK: max_num_steps within this segment
+            out, failure = X[:, None], str(exc).strip().splitlines()[-1][:200]
         cpu = time.process_time() - c0
         X = out[:, -1]
         steps = int(F.stats()["nsteps"])
@@ -71,9 +85,9 @@ def main() -> None:
                          "delta_s": s[k + 1] - s[k], "steps": steps, "cpu_s": cpu,
                          "us_per_step": 1e6 * cpu / max(steps, 1), "max_abs_X_end": float(np.abs(X).max()),
                          "growth_predicted": float(np.exp(rate * (s[k + 1] - s[k]))),
-                         "growth_observed": float(np.abs(X).max() / rho)})
+                         "growth_observed": float(np.abs(X).max() / rho), "failure": failure})
         print(json.dumps(segments[-1]), flush=True)
-        if total_cpu > a.cpu_budget:
+        if total_cpu > a.cpu_budget or failure:
             break
     end = {"late_cpu_s": total_cpu, "late_steps": total_steps, "reached_T_minus": float(taus[k + 1]),
            "complete": bool(k == len(taus) - 2)}

@@ -8,7 +8,8 @@ workprecision  the paper scenario, every method at several tolerances or step si
                Jacobian; relative error of ybar - z* at 0.95 T, T - 1e-2, T - 1e-3, T - 1e-6
                against a tight reference cross-checked by a second method
 diffrax        the diffrax peer (Kvaerno5, PID controller, JAX float64) against the same reference
-scaling        random 4-regular graphs N = 26 ... 1000 to T - 1e-9 from a cold compilation cache:
+scaling        random 4-regular graphs N = 26 ... 1000 to T - 1e-9 from a cold compilation cache, with
+               the banded gains (bounded late phase for the family) and with the paper's gains:
                build and integration time (wall and CPU), steps, memory, Jacobian nnz, late-phase rate
 solvers        Newton schemes and CasADi linear solvers at N = 26 and 52
 cycles         C_N with the paper's gains: largest N with bounded scaled errors; c against lambda_2
@@ -707,8 +708,10 @@ SCALING_INTRO = (
     "largest real part of the linearised mu-clock loop, computed mode by mode of the Laplacian "
     "(`dptco_sym.modal`, exact for identical agents, milliseconds at any N); positive means the scaled errors "
     "grow like exp(rate s). Integration times are CPU time (`time.process_time`) beside wall time: other jobs "
-    "shared the 2 cores. Peak RSS is the case's process after the integration (system, compiled library, "
-    "stored trajectory), before the diagnostics that build the full SX Jacobian for its nnz.")
+    "shared the 2 cores. Peak RSS is the case's process up to the end of `simulate`, before the diagnostics "
+    "that build the full SX Jacobian for its nnz. It is reached at the end of `simulate`, where the stored "
+    "trajectory is converted to physical coordinates and the after-T phase runs, both built agent by agent; "
+    "during the integration itself `ps` showed about 165 MiB resident at N = 1000.")
 BANDED_NOTE = (
     "**Gain rule for the scaling study (`banded`).** With the paper's gains the late phase is bounded only for "
     "Laplacian eigenvalues in about (0.883, 7.12); this family's extreme eigenvalues tend to 4 -+ 2 sqrt 3 = "
@@ -745,7 +748,8 @@ def _late_phase_markdown(lp: dict) -> list[str]:
          "| from T - | to T - | Delta s | steps | CPU [s] | CPU per step [us] | max abs X at the end | "
          "growth predicted | growth observed |", "|---|---|---|---|---|---|---|---|---|"]
     for g in segs:
-        L.append(f"| {g['from_T_minus']:.0e} | {g['to_T_minus']:.0e} | {g['delta_s']:.1f} | {g['steps']} | "
+        steps = f"{g['steps']}" + (" (failed: step budget)" if g.get("failure") else "")
+        L.append(f"| {g['from_T_minus']:.0e} | {g['to_T_minus']:.0e} | {g['delta_s']:.1f} | {steps} | "
                  f"{g['cpu_s']:.1f} | {g['us_per_step']:.0f} | {g['max_abs_X_end']:.3g} | "
                  f"{g['growth_predicted']:.3g} | {g['growth_observed']:.3g} |")
     L += ["", f"Late phase measured: {tail['late_steps']} steps, {tail['late_cpu_s']:.0f} s CPU, reached T - "
