@@ -711,7 +711,7 @@ SCALING_INTRO = (
     "shared the 2 cores. Peak RSS is the case's process up to the end of `simulate`, before the diagnostics "
     "that build the full SX Jacobian for its nnz. It is reached at the end of `simulate`, where the stored "
     "trajectory is converted to physical coordinates and the after-T phase runs, both built agent by agent; "
-    "during the integration itself `ps` showed about 165 MiB resident at N = 1000.")
+    "during the integration itself `ps` showed about 160 MiB resident at N = 1000.")
 BANDED_NOTE = (
     "**Gain rule for the scaling study (`banded`).** With the paper's gains the late phase is bounded only for "
     "Laplacian eigenvalues in about (0.883, 7.12); this family's extreme eigenvalues tend to 4 -+ 2 sqrt 3 = "
