@@ -752,8 +752,9 @@ def _late_phase_markdown(lp: dict) -> list[str]:
         L.append(f"| {g['from_T_minus']:.0e} | {g['to_T_minus']:.0e} | {g['delta_s']:.1f} | {steps} | "
                  f"{g['cpu_s']:.1f} | {g['us_per_step']:.0f} | {g['max_abs_X_end']:.3g} | "
                  f"{g['growth_predicted']:.3g} | {g['growth_observed']:.3g} |")
+    stop = "" if tail["complete"] else f" ({tail.get('stopped', 'CPU budget spent')})"
     L += ["", f"Late phase measured: {tail['late_steps']} steps, {tail['late_cpu_s']:.0f} s CPU, reached T - "
-          f"{tail['reached_T_minus']:.0e}{'' if tail['complete'] else ' (stopped at the CPU budget)'}.", ""]
+          f"{tail['reached_T_minus']:.0e}{stop}.", ""]
     if lp.get("note"):
         L += [lp["note"], ""]
     return L
