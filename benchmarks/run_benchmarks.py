@@ -729,6 +729,8 @@ def _scaling_row(row: dict) -> str:
         return (f"| {row['N']} | {row.get('states', '-')} | - | - | - | - | - | - | - | - | - | - | - | - | "
                 f"not completed: {row.get('failure')} |")
     outcome = "ok" if not row["failure"] else row["failure"].split(":")[0]
+    if not row["failure"] and row.get("target_closest", 1e-9) > 1e-9:
+        outcome = f"ok, run to T - {row['target_closest']:g} only (the late phase: below)"
     err = "-" if row["error_at_T"] is None else f"{row['error_at_T']:.1e}"
     return (f"| {row['N']} | {row['states']} | {row['lambda_2']:.3f}, {row['lambda_N']:.3f} | "
             f"{row['late_phase_rate']:.3g} | {row['build_s']:.1f} | {row['build_cpu_s']:.1f} | "
