@@ -741,22 +741,24 @@ def _scaling_row(row: dict) -> str:
 
 def _late_phase_markdown(lp: dict) -> list[str]:
     head, segs, tail = lp["start"], lp["segments"], lp["end"]
+    per = max(1, round(1 / np.log10(segs[0]["from_T_minus"] / segs[0]["to_T_minus"]))) if segs else 1
     L = [f"### Where the paper's gains spend their steps at N = {head['N']}: the late phase", "",
-         f"`benchmarks/late_phase_steps.py --n {head['N']} --gains paper` runs to T - {head['start']:g} "
-         f"({head['to_start_steps']} steps, {head['to_start_cpu_s']:.0f} s CPU), then integrates one decade of the "
-         f"remaining time per call with the same integrator. The modal late-phase rate is {head['rate']:.4f}; "
+         f"`benchmarks/late_phase_steps.py --n {head['N']} --gains paper --per-decade {per}` runs to "
+         f"T - {head['start']:g} ({head['to_start_steps']} steps, {head['to_start_cpu_s']:.0f} s CPU), then "
+         f"integrates 1/{per} of a decade of the remaining time per call with the same integrator. "
+         f"The modal late-phase rate is {head['rate']:.4f}; "
          "predicted growth of max |X| over a decade exp(rate Delta s), observed max |X| at the end over max |X| "
          "at the start.", "",
          "| from T - | to T - | Delta s | steps | CPU [s] | CPU per step [us] | max abs X at the end | "
          "growth predicted | growth observed |", "|---|---|---|---|---|---|---|---|---|"]
     for g in segs:
         steps = f"{g['steps']}" + (" (failed: step budget)" if g.get("failure") else "")
-        L.append(f"| {g['from_T_minus']:.0e} | {g['to_T_minus']:.0e} | {g['delta_s']:.1f} | {steps} | "
+        L.append(f"| {g['from_T_minus']:.2g} | {g['to_T_minus']:.2g} | {g['delta_s']:.2f} | {steps} | "
                  f"{g['cpu_s']:.1f} | {g['us_per_step']:.0f} | {g['max_abs_X_end']:.3g} | "
-                 f"{g['growth_predicted']:.3g} | {g['growth_observed']:.3g} |")
+                 f"{g['growth_predicted']:.4g} | {g['growth_observed']:.4g} |")
     stop = "" if tail["complete"] else f" ({tail.get('stopped', 'CPU budget spent')})"
     L += ["", f"Late phase measured: {tail['late_steps']} steps, {tail['late_cpu_s']:.0f} s CPU, reached T - "
-          f"{tail['reached_T_minus']:.0e}{stop}.", ""]
+          f"{tail['reached_T_minus']:.2g}{stop}.", ""]
     if lp.get("note"):
         L += [lp["note"], ""]
     return L
