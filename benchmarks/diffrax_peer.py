@@ -95,7 +95,9 @@ def diffrax_runs(system, rtols: list[float], stops: list[float], max_steps: int 
             jax.block_until_ready(sol.ys)
             nsteps += int(sol.stats["num_steps"])
             if sol.result != diffrax.RESULTS.successful:
-                failure = f"{sol.result} in physical time t in [{t_a:.9g}, {t_b:.9g}]"
+                what = (f"max_steps ({max_steps}) reached" if sol.result == diffrax.RESULTS.max_steps_reached
+                        else str(sol.result))
+                failure = f"{what} in physical time t in [{t_a:.9g}, {t_b:.9g}]"
                 break
             t_a, y = t_b, sol.ys[-1]
             states[t_b] = np.asarray(y)

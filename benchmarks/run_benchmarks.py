@@ -649,7 +649,10 @@ def wp_markdown(r: dict) -> list[str]:
          "second (compiled) solve, its JAX compilation is given apart. The project rows include everything "
          "simulate() does (building the loop, the integration, the free motion after T for the default), except "
          f"'{TO_0995}': the default's own segment loop from t0 to 0.995 T, timed like RK4 (integration only; "
-         "the loop and its integrators built before).", "",
+         "the loop and its integrators built before). The default's DOP853 stage is C compiled by gcc once per "
+         "closed-loop structure and cached on disk (numbers lifted into an input, so other gains reuse it); that "
+         "one-off compilation, several seconds of wall time on a cold cache, is outside every row, as RK4's "
+         "and diffrax's compilations are.", "",
          "![work-precision](work_precision.png)", "",
          f"| method | setting | CPU [s] | wall [s] | steps | {head} | outcome |",
          "|---|---|---|---|---|" + "---|" * len(cps) + "---|"]
@@ -792,8 +795,17 @@ def _md_workprecision(results: dict) -> list[str]:
     wp = dict(results["workprecision"])
     wp["rows"] = wp["rows"] + results.get("diffrax", {}).get("rows", [])
     L += wp_markdown(wp)
-    if results.get("diffrax", {}).get("skipped"):
-        L += [f"diffrax: not run ({results['diffrax']['skipped']}).", ""]
+    dfx = results.get("diffrax", {})
+    if dfx.get("skipped"):
+        L += [f"diffrax: not run ({dfx['skipped']}).", ""]
+    elif dfx.get("rows"):
+        L += ["diffrax (benchmarks/diffrax_peer.py, the 'bench' extra): Kvaerno5 with a PID controller "
+              "(pcoeff = icoeff = 0.3) in float64 on the physical closed loop, whose vector field is the CasADi "
+              "expression graph translated op by op into jax.numpy (it agrees with CasADi's to 0.0). One compiled "
+              "solve serves every tolerance; it runs leg by leg between the checkpoints with at most 300 000 "
+              "steps per leg, and its JAX compilation is timed apart. "
+              + (f"Further probe: {dfx['probe']}. " if dfx.get("probe") else "")
+              + "At every tolerance tried it used up its steps before 0.95 T, so it has no error to show.", ""]
     wp_figure(wp, ROOT / "docs" / "work_precision.png")
     return L
 
