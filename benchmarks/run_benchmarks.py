@@ -487,7 +487,7 @@ def bench_cycles(quick: bool) -> dict:
 
 
 # ------------------------------------------------------------------ batch
-BATCH_RUNS = 20
+BATCH_RUNS = 100   #: runs per batch benchmark (each about 0.3 s CPU with the DOP853 default)
 
 
 def bench_batch(quick: bool) -> dict:
