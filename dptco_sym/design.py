@@ -161,11 +161,6 @@ def _gains_from_solution(pc: ProblemConstants, settings: DesignSettings, xs: np.
 
 def design_gains(pc: ProblemConstants, settings: DesignSettings = DesignSettings()) -> DesignResult:
     """Solve the design NLP; a solver failure raises ComputationError with Ipopt's status."""
-    if settings.objective not in OBJECTIVES:
-        raise ValueError(f"objective must be one of {OBJECTIVES}, got {settings.objective!r}")
-    if settings.objective == "c" and settings.k2_cap is None:
-        raise ValueError("objective 'c' needs k2_cap: the infimum of c is approached only as the gains grow "
-                         "without bound")
     nlp = _design_nlp(pc, settings)
     solver = ca.nlpsol("dptco_design", "ipopt", nlp.problem,
                        ipopt_options(settings.tol, settings.max_iter, acceptable_tol=1e-9))

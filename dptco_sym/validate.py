@@ -240,6 +240,10 @@ def check_simulation_settings(s) -> None:
         v = getattr(s, name)
         if isinstance(v, bool) or not isinstance(v, int) or not lo <= v <= hi:
             raise SettingError(k[name], f"an integer in [{lo}, {hi}]", v, where=w)
+    if s.newton_scheme.startswith("block") and s.method != "scaled":
+        raise SettingError(k["newton_scheme"], "direct, gmres, bcgstab, tfqmr or auto with the physical or rk4 "
+                           "method (the block schemes use the scaled method's per-agent structure)",
+                           s.newton_scheme, where=w)
     if s.krylov_max_step is not None:
         _finite(k["krylov_max_step"], s.krylov_max_step, "a finite step > 0 or None", lo=0.0)
     if s.linear_solver != "qr":
