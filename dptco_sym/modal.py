@@ -48,27 +48,43 @@ class ModalLoop:
         return B
 
 
-def identical_agents(cl: ClosedLoop) -> bool:
-    """True when the agents' data columns par_i agree apart from the weighted degree."""
+def _agent_jacobians(cl: ClosedLoop, ell: float) -> list[np.ndarray]:
+    """Each agent's late-phase Jacobians of f_a in x_i, nbr_i and m at x_i = 0, nbr_i = 0, m = 0,
+    with its own data column par_i and the weighted degree set to 0 ((L X_r)_i = deg_i X_r^i - nbr_i:
+    with deg 0 the graph term is -nbr_i); each output is stacked over agents along its columns."""
+    f, _, _ = cl._agent_scaled
+    n, p, N = cl.layout.n, cl.layout.p, cl.layout.N
+    nx = 4 * n + p
     P = np.array(cl._agent_data["P"])
-    rest = np.delete(P, _DEG, axis=0)
-    return bool(np.allclose(rest, rest[:, :1], rtol=0, atol=0))
+    P[_DEG, :] = 0.0
+    x, nbr, m = ca.SX.sym("x", nx), ca.SX.sym("nbr", n), ca.SX.sym("m", n)
+    par = ca.SX.sym("par", P.shape[0])
+    dx = f(x, nbr, ell, m, par)
+    jac = ca.Function("modal", [x, nbr, m, par],
+                      [ca.jacobian(dx, x), ca.jacobian(dx, nbr), ca.jacobian(dx, m)]).map(N, "serial")
+    return [np.array(a) for a in jac(np.zeros((nx, N)), np.zeros((n, N)), np.zeros((n, N)), P)]
+
+
+def identical_agents(cl: ClosedLoop, ell: float = ELL_LATE) -> bool:
+    """True when every agent has the same late-phase linearisation (gains, robot, z* + omega^i and the
+    objective's Hessian at z*): the objective's linear terms may differ, they cancel at the equilibrium."""
+    N = cl.layout.N
+    for J in _agent_jacobians(cl, ell):
+        blocks = np.split(J, N, axis=1)
+        scale = max(1.0, float(np.abs(J).max()))
+        if any(not np.allclose(B, blocks[0], rtol=0, atol=1e-13 * scale) for B in blocks[1:]):
+            return False
+    return True
 
 
 def modal_loop(cl: ClosedLoop, ell: float = ELL_LATE) -> ModalLoop:
     """A_0, K, A_m of :class:`ModalLoop` from the per-agent function f_a (ClosedLoop.scaled_mapped)
     at x_i = 0, nbr_i = 0, m = 0 and the given ell; ValueError if the agents are not identical."""
-    if not identical_agents(cl):
+    if not identical_agents(cl, ell):
         raise ValueError("the per-mode late phase needs identical agents (gains, robots, z* + omega^i, H^i)")
-    f, _, _ = cl._agent_scaled
     n, p = cl.layout.n, cl.layout.p
     nx = 4 * n + p
-    par = np.array(cl._agent_data["P"])[:, 0].copy()
-    par[_DEG] = 0.0          # (L X_r)_i = deg_i X_r^i - nbr_i: with deg 0 the graph term is -nbr_i
-    x, nbr, m = ca.SX.sym("x", nx), ca.SX.sym("nbr", n), ca.SX.sym("m", n)
-    dx = f(x, nbr, ell, m, par)
-    jac = ca.Function("modal", [x, nbr, m], [ca.jacobian(dx, x), ca.jacobian(dx, nbr), ca.jacobian(dx, m)])
-    A0, J_nbr, A_m = (np.array(a) for a in jac(np.zeros(nx), np.zeros(n), np.zeros(n)))
+    A0, J_nbr, A_m = (J[:, :J.shape[1] // cl.layout.N] for J in _agent_jacobians(cl, ell))
     P_r = np.zeros((n, nx))
     P_r[:, 0:n] = np.eye(n)            # X_r = e~_varpi + e~_s1
     P_r[:, 2 * n:3 * n] = np.eye(n)
