@@ -60,7 +60,9 @@ def reproduce(out: Path, progress: bool = True) -> int:
     s = res.summary()
     iT = int(np.nonzero(res.pre_T)[0][-1])
     formation_err = float(np.max(np.linalg.norm(res.y[-1] - system.objective.offsets - res.z_star, axis=1)))
-    print(f"[simulate] scaled CVODES: reached T - {s['closest_to_T']:.2g} in {s['nsteps']} steps, "
+    n_dop853 = int(res.stats.get("dop853_segments", 0))
+    how = f"DOP853 in {n_dop853} segments" if n_dop853 else "CVODES"
+    print(f"[simulate] scaled ({how}): reached T - {s['closest_to_T']:.2g} in {s['nsteps']} steps, "
           f"{s['wall_s']:.2f} s")
     print(f"           z* = [{res.z_star[0]:.6f}, {res.z_star[1]:.6f}]; max_i ||ybar^i - z*|| at T: "
           f"{s['error_at_T']:.2e}; at t_end: {s['error_at_t_end']:.2e}")
