@@ -186,3 +186,21 @@ def test_design_write_turns_a_scalar_into_one_value_per_agent_only_when_they_dif
     assert isinstance(gains["sigma"], float) and gains["sigma"] == designed["sigma"][0]
     assert isinstance(gains["c"], float)
     _assert_only_gain_values_differ(text, out.read_text())
+
+
+def test_reproduce_runs_the_paper_example_end_to_end(tmp_path):
+    """The main job: the paper's gains fail the corrected conditions (DC2 needs c > 8.906, the paper
+    has c = 1.3), the designed gains are certified, and the run reaches T - 1e-9 with ybar = z* to
+    round-off. Closed form with s1 = s2 = 1, source 0 and a hexagon (mean omega = 0):
+    z* = mean_i y^i(t0) / 2 = (-1/6, -1/3) / 2 = (-1/12, -1/6)."""
+    res = run_cli("reproduce", "--out", tmp_path / "rp", "--quiet")
+    assert res.returncode == 0, res.stderr
+    out = res.stdout
+    assert "certified by the corrected proof: no" in out and "certified by the corrected proof: yes" in out
+    assert "z* = [-0.083333, -0.166667]" in out
+    err_at_T = float(out.split("max_i ||ybar^i - z*|| at T: ")[1].split(";")[0])
+    assert err_at_T < 1e-20
+    summary = json.loads((tmp_path / "rp" / "summary.json").read_text())
+    assert summary["closest_to_T"] <= 1.01e-9
+    for name in ("trajectory.npz", "gradient.png", "formation.png", "verify.json", "design.json"):
+        assert (tmp_path / "rp" / name).is_file()
