@@ -65,11 +65,9 @@ def _agent_jacobians(cl: ClosedLoop, ell: float) -> list[np.ndarray]:
     return [np.array(a) for a in jac(np.zeros((nx, N)), np.zeros((n, N)), np.zeros((n, N)), P)]
 
 
-def identical_agents(cl: ClosedLoop, ell: float = ELL_LATE) -> bool:
-    """True when every agent has the same late-phase linearisation (gains, robot, z* + omega^i and the
-    objective's Hessian at z*): the objective's linear terms may differ, they cancel at the equilibrium."""
-    N = cl.layout.N
-    for J in _agent_jacobians(cl, ell):
+def _identical(jacobians: list[np.ndarray], N: int) -> bool:
+    """Whether the N agents' blocks of each stacked Jacobian agree (to round-off of their largest entry)."""
+    for J in jacobians:
         blocks = np.split(J, N, axis=1)
         scale = max(1.0, float(np.abs(J).max()))
         if any(not np.allclose(B, blocks[0], rtol=0, atol=1e-13 * scale) for B in blocks[1:]):
@@ -77,14 +75,21 @@ def identical_agents(cl: ClosedLoop, ell: float = ELL_LATE) -> bool:
     return True
 
 
+def identical_agents(cl: ClosedLoop, ell: float = ELL_LATE) -> bool:
+    """True when every agent has the same late-phase linearisation (gains, robot, z* + omega^i and the
+    objective's Hessian at z*): the objective's linear terms may differ, they cancel at the equilibrium."""
+    return _identical(_agent_jacobians(cl, ell), cl.layout.N)
+
+
 def modal_loop(cl: ClosedLoop, ell: float = ELL_LATE) -> ModalLoop:
     """A_0, K, A_m of :class:`ModalLoop` from the per-agent function f_a (ClosedLoop.scaled_mapped)
     at x_i = 0, nbr_i = 0, m = 0 and the given ell; ValueError if the agents are not identical."""
-    if not identical_agents(cl, ell):
+    jacobians = _agent_jacobians(cl, ell)
+    if not _identical(jacobians, cl.layout.N):
         raise ValueError("the per-mode late phase needs identical agents (gains, robots, z* + omega^i, H^i)")
     n, p = cl.layout.n, cl.layout.p
     nx = 4 * n + p
-    A0, J_nbr, A_m = (J[:, :J.shape[1] // cl.layout.N] for J in _agent_jacobians(cl, ell))
+    A0, J_nbr, A_m = (J[:, :J.shape[1] // cl.layout.N] for J in jacobians)
     P_r = np.zeros((n, nx))
     P_r[:, 0:n] = np.eye(n)            # X_r = e~_varpi + e~_s1
     P_r[:, 2 * n:3 * n] = np.eye(n)
