@@ -198,7 +198,8 @@ def _compiled_chunks(f: ca.Function, n_out: int, compiler: str | None) -> dict[i
     output count, the CasADi version and the compiler flags, so the step's symbolic graph is only built on a miss."""
     h = hashlib.sha256(f.serialize().encode())
     h.update((inspect.getsource(_attempt) + inspect.getsource(_chunk)).encode())
-    consts = (SAFETY, MIN_FACTOR, MAX_FACTOR, MIN_STEP, STABILITY_H_LAMBDA, H_LAMBDA_CAP, CALM_STEPS, N_CARRIED)
+    consts = (SAFETY, MIN_FACTOR, MAX_FACTOR, ERROR_EXPONENT, MIN_STEP, STABILITY_H_LAMBDA, H_LAMBDA_CAP,
+              CALM_STEPS, N_CARRIED)
     h.update(repr(consts).encode())
     for a in (_dop.A, _dop.B, _dop.E3, _dop.E5):
         h.update(np.ascontiguousarray(a).tobytes())
